@@ -1,0 +1,36 @@
+# The README's two commands are `make demo` and `make test`; both set up what is missing first.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.tapnet-setup
+PACKAGES := src/tapnet_perception src/tapnet_policy src/tapnet_motion src/tapnet_sim
+APT_PACKAGES := iproute2 libusb-1.0-0
+# DDS stays on this machine in every process started from here (see shared notes: loopback only).
+export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+export PYTHONHASHSEED := 0
+
+.PHONY: setup test demo bench speed-bench clean
+
+setup: $(STAMP)
+
+$(STAMP): requirements.txt Makefile $(foreach p,$(PACKAGES),$(p)/setup.py)
+	@missing=""; for p in $(APT_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	if [ -n "$$missing" ]; then echo "apt: installing$$missing"; \
+	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing; fi
+	@[ -x $(PY) ] || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --disable-pip-version-check -r requirements.txt
+	$(PY) -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation $(foreach p,$(PACKAGES),-e $(p))
+	@touch $(STAMP)
+
+test: setup
+	$(PY) -m pytest -q test
+
+demo: setup
+	$(VENV)/bin/tapnet-bench --generate rand --count 20 --boxes 20 --seed 0 --target single \
+	  --policy greedy-ems --out out/demo/results.json --render out/demo
+
+speed-bench: setup
+	$(VENV)/bin/tapnet-speed-bench --seed 0 --out out/speed.json
+
+clean:
+	rm -rf $(VENV) out .pytest_cache

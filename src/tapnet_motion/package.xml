@@ -1,0 +1,14 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>tapnet_motion</name>
+  <version>0.1.0</version>
+  <description>Grasp planning, Pinocchio inverse kinematics and Ruckig trajectories for a UR5e with a vacuum gripper.</description>
+  <maintainer email="maintainers@tapnet.dev">tapnet maintainers</maintainer>
+  <license>Apache-2.0</license>
+  <exec_depend>python3-numpy</exec_depend>
+  <test_depend>python3-pytest</test_depend>
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

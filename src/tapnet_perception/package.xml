@@ -1,0 +1,14 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>tapnet_perception</name>
+  <version>0.1.0</version>
+  <description>Workspace state analysis (paper sec. 3.1): box types and packing states, container height map, EMS, precedence, RGBD box detection.</description>
+  <maintainer email="maintainers@tapnet.dev">tapnet maintainers</maintainer>
+  <license>Apache-2.0</license>
+  <exec_depend>python3-numpy</exec_depend>
+  <test_depend>python3-pytest</test_depend>
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
