@@ -1,0 +1,82 @@
+"""Heuristic packing policies: the paper's Greedy EMS baseline (sec. 4.2), lowest-top and random.
+
+A policy maps the environment's current state to a valid pair ``(j, k)``. All of them choose among
+the same valid pairs as the learned policy, so they never place a box unstably.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .env import TapEnv
+
+
+def valid_pairs(env: TapEnv) -> tuple[np.ndarray, np.ndarray]:
+    """Indices ``(j, k)`` of every valid pair; raises ``ValueError`` when there is none."""
+    j, k = np.nonzero(env.observation.valid)
+    if len(j) == 0:
+        raise ValueError("no feasible placement: the state has no valid (box state, EMS) pair")
+    return j, k
+
+
+def placement_keys(env: TapEnv, j: np.ndarray, k: np.ndarray) -> dict[str, np.ndarray]:
+    """Per-pair quantities the heuristics rank by: resulting top, volume, corner, step compactness.
+
+    Step compactness is the packed volume of the receiving container over its footprint times its
+    highest top after the placement (the TAP-Net measure): with a fixed container volume every
+    placement would score alike, so the greedy rule needs the bounding height to tell them apart.
+    """
+    obs = env.observation
+    ext = obs.state_sizes[j].astype(np.int64)
+    z = obs.z_rest[j, k].astype(np.int64)
+    top = z + ext[:, 2]
+    volume = ext.prod(axis=1)
+    c = obs.ems_container[k]
+    packed = np.array([cont.packed_volume for cont in env.containers], dtype=np.int64)[c]
+    highest = np.array([cont.heightmap.max() for cont in env.containers], dtype=np.int64)[c]
+    length, width, _ = env.config.container_size
+    step_c = (packed + volume) / (length * width * np.maximum(highest, top))
+    return {"top": top, "volume": volume, "z": z, "x": obs.ems[k, 0], "y": obs.ems[k, 1],
+            "container": c, "step_C": step_c}
+
+
+def _best(j, k, *keys_low_first):
+    """The pair ranked first by ``keys_low_first``: lowest wins, the first key decides first."""
+    order = np.lexsort(tuple(reversed(keys_low_first)))
+    return int(j[order[0]]), int(k[order[0]])
+
+
+class GreedyEMS:
+    """Among all valid pairs, the highest step compactness; ties to the lowest resulting top, then
+    the deepest-bottom-left corner (lowest z, then x, then y), then the lowest pair index."""
+
+    name = "greedy-ems"
+
+    def select(self, env: TapEnv) -> tuple[int, int]:
+        j, k = valid_pairs(env)
+        key = placement_keys(env, j, k)
+        return _best(j, k, -key["step_C"], key["top"], key["z"], key["x"], key["y"], j, k)
+
+
+class LowestTop:
+    """The valid pair whose box top ends lowest; ties to the larger box, then the DBL corner."""
+
+    name = "lowest-top"
+
+    def select(self, env: TapEnv) -> tuple[int, int]:
+        j, k = valid_pairs(env)
+        key = placement_keys(env, j, k)
+        return _best(j, k, key["top"], -key["volume"], key["z"], key["x"], key["y"], j, k)
+
+
+class RandomPolicy:
+    """A uniformly random valid pair, from its own seeded generator."""
+
+    name = "random"
+
+    def __init__(self, seed: int = 0):
+        self.rng = np.random.default_rng(seed)
+
+    def select(self, env: TapEnv) -> tuple[int, int]:
+        j, k = valid_pairs(env)
+        pick = self.rng.integers(len(j))
+        return int(j[pick]), int(k[pick])

@@ -1,0 +1,133 @@
+"""``tapnet-bench``: the TAP benchmark (paper sec. 4) for one policy, source setting and target setting.
+
+Prints C, N_t, delta N_t (mean +- standard error), boxes packed and milliseconds per decision, and
+writes them as JSON::
+
+    {"summary": {"C": {"mean", "sem"}, "N_t": {...}, "delta_N_t": {...}, "packed": {...},
+                 "ms_per_decision": {...}},
+     "instances": [{"id", "C", "N_t", "delta_N_t", "packed"}, ...], "config": {...}}
+
+A decision is the policy's choice plus the environment step that prepares the next one (EMS,
+precedence and validity masks), so network and heuristic timings compare like with like.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+
+import numpy as np
+from tqdm import tqdm
+
+from .env import EnvConfig, TapEnv
+from .files import write_json
+from .instances import InstanceError, InstanceFile, load_instances, make_instances
+from .policies import make_policy
+from .render import render_containers
+from .settings import Target
+
+
+def mean_sem(values) -> dict:
+    """Mean and standard error of the mean (``None`` for no values or a ``None`` metric)."""
+    v = np.array([x for x in values if x is not None], dtype=float)
+    if len(v) == 0:
+        return {"mean": None, "sem": None}
+    sem = float(v.std(ddof=1) / math.sqrt(len(v))) if len(v) > 1 else 0.0
+    return {"mean": float(v.mean()), "sem": sem}
+
+
+def run_benchmark(instances, policy, config: EnvConfig, render_dir=None, progress=True) -> dict:
+    """Run ``policy`` on every instance; returns the result document (see the module docstring)."""
+    env = TapEnv(config)
+    rows, decision_ms = [], []
+    for inst in tqdm(instances, desc=f"{policy.name} {config.target.value}", disable=not progress,
+                     unit="inst"):
+        env.reset(inst)
+        while not env.done:
+            t0 = time.perf_counter()
+            env.step(*policy.select(env))
+            decision_ms.append(1e3 * (time.perf_counter() - t0))
+        m = env.metrics()
+        rows.append({"id": inst.id, "C": m.C, "N_t": m.N_t, "delta_N_t": m.delta_N_t,
+                     "packed": m.packed, "boxes": m.total})
+        if render_dir is not None:
+            render_containers(env.placements, config.container_size,
+                              os.path.join(render_dir, f"{inst.id}.png"),
+                              f"{inst.id} · {policy.name} · {config.target.value}")
+    summary = {key: mean_sem(r[key] for r in rows) for key in ("C", "N_t", "delta_N_t", "packed")}
+    summary["ms_per_decision"] = mean_sem(decision_ms)
+    return {"summary": summary, "instances": rows}
+
+
+def format_table(doc: dict) -> str:
+    """The summary as a small text table."""
+    lines = [f"{'metric':<16}{'mean':>10}{'sem':>10}"]
+    for key, stat in doc["summary"].items():
+        if stat["mean"] is None:
+            lines.append(f"{key:<16}{'-':>10}{'-':>10}")
+        else:
+            lines.append(f"{key:<16}{stat['mean']:>10.4f}{stat['sem']:>10.4f}")
+    return "\n".join(lines)
+
+
+def _parse_args(argv):
+    p = argparse.ArgumentParser(prog="tapnet-bench", description=__doc__.split("\n")[0])
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--instances", help="instance file (tapnet.instances/v1)")
+    src.add_argument("--generate", choices=["rand", "fix", "ppsg"], help="generate instances")
+    p.add_argument("--set", help="set name inside --instances (default: the only set)")
+    p.add_argument("--count", type=int, default=100, help="instances to generate")
+    p.add_argument("--boxes", type=int, default=20, help="boxes per generated instance")
+    p.add_argument("--seed", type=int, default=0, help="seed of generation and of random policies")
+    p.add_argument("--target", choices=[t.value for t in Target], default="single")
+    p.add_argument("--policy", default="greedy-ems", help="NAME[:ARTIFACT]")
+    p.add_argument("--container", type=int, nargs=3, metavar=("L", "W", "H"),
+                   help="container size for generated instances (default 100 100 100)")
+    p.add_argument("--no-constrained-ems", action="store_true", help="original EMS only (ablation)")
+    p.add_argument("--out", help="write the result JSON here")
+    p.add_argument("--render", metavar="DIR", help="write a PNG of each packed instance here")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    return p.parse_args(argv)
+
+
+def _instances(args) -> tuple[list, tuple[int, int, int], int]:
+    if args.generate:
+        size = tuple(args.container or (100, 100, 100))
+        return make_instances(args.generate, args.count, args.boxes, args.seed), size, 10
+    doc: InstanceFile = load_instances(args.instances)
+    if args.set is None and len(doc.sets) != 1:
+        raise InstanceError(f"{args.instances}: holds sets {sorted(doc.sets)}; choose one with --set")
+    name = args.set or next(iter(doc.sets))
+    if name not in doc.sets:
+        raise InstanceError(f"{args.instances}: no set {name!r}; it holds {sorted(doc.sets)}")
+    return doc.sets[name], tuple(doc.container_size), doc.gripper_width
+
+
+def main(argv=None) -> int:
+    args = _parse_args(argv)
+    try:
+        instances, size, gripper = _instances(args)
+        policy = make_policy(args.policy, args.seed)
+        config = EnvConfig(container_size=size, target=Target(args.target), gripper_width=gripper,
+                           constrained_ems=not args.no_constrained_ems)
+        if args.render:
+            os.makedirs(args.render, exist_ok=True)
+        doc = run_benchmark(instances, policy, config, args.render, progress=not args.quiet)
+    except (InstanceError, ValueError, OSError) as e:
+        print(f"tapnet-bench: error: {e}", file=sys.stderr)
+        return 2
+    doc["config"] = {"policy": args.policy, "target": args.target, "container_size": list(size),
+                     "instances": args.instances or f"generate {args.generate} x{args.count} "
+                     f"n={args.boxes} seed={args.seed}", "set": args.set,
+                     "constrained_ems": not args.no_constrained_ems}
+    print(format_table(doc))
+    if args.out:
+        write_json(args.out, doc)
+        print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,187 @@
+"""The transport-and-pack (TAP) environment: source boxes with precedence, target containers, EMS.
+
+:class:`TapEnv` is the fast core every policy, trainer and benchmark steps; :mod:`tapnet_policy.gym_env`
+wraps it as a gymnasium environment with padded observations.
+
+One step: the policy picks a pair ``(j, k)`` of a box packing state ``j = 6 i + s`` and a candidate EMS
+``k``; box ``i`` is taken from the source in state ``s`` and dropped at the EMS's deepest-bottom-left
+corner. A pair is valid when the box is still in the source, accessible along the state's axis
+(precedence, paper sec. 3.1), fits in the EMS and under the lid, and rests stably
+(:mod:`tapnet_policy.stability`). Only valid pairs may be chosen.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from tapnet_perception.boxes import N_STATES, oriented_sizes
+from tapnet_perception.precedence import accessible_axes, extract_precedence, state_precedence
+
+from .container import Container, Placement
+from .instances import Instance
+from .metrics import EpisodeMetrics, episode_metrics
+from .settings import Target
+from .stability import SHRINK
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """How the TAP environment is set up."""
+
+    container_size: tuple[int, int, int] = (100, 100, 100)
+    """Inner size ``(L, W, H)`` of every target container, grid units."""
+    target: Target = Target.SINGLE
+    """Target setting: single, multi-all or multi-last (paper sec. 4.1)."""
+    gripper_width: int = 10
+    """Gripper width ``g`` for access-block precedence, grid units."""
+    constrained_ems: bool = True
+    """Add the paper's constrained EMS to the original EMS (the ablation turns it off)."""
+    shrink: float = SHRINK
+    """Scale of the contact hull the centre of mass must lie in (stability rule)."""
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What a policy sees before a decision (``n`` boxes, ``N = 6 n`` states, ``M`` EMS).
+
+    - ``state_sizes (N, 3) int32``: ``b_j``, the oriented extent of state ``j = 6 i + s``.
+    - ``state_precedence (N, 2, n) float32``: ``p_j = [P^M_i, P^{sA}_i]``, blockers still in the source.
+    - ``state_alive (N,) bool``: box ``i`` is still in the source.
+    - ``state_accessible (N,) bool``: alive and accessible along the state's grasp axis.
+    - ``ems (M, 6) int32``: ``E_k = [cx, cy, cz, dx, dy, dz]`` in its container's frame.
+    - ``ems_container (M,) int32``: index of the container the EMS lies in.
+    - ``valid (N, M) bool``: the validity mask ``V``.
+    - ``z_rest (N, M) int32``: height the box would rest at (meaningful where valid).
+    - ``heightmap (L, W) int32``: the newest container's height map.
+    """
+
+    state_sizes: np.ndarray
+    state_precedence: np.ndarray
+    state_alive: np.ndarray
+    state_accessible: np.ndarray
+    ems: np.ndarray
+    ems_container: np.ndarray
+    valid: np.ndarray
+    z_rest: np.ndarray
+    heightmap: np.ndarray
+
+
+class TapEnv:
+    """The TAP problem for one instance at a time: ``reset(instance)``, then ``step(j, k)``.
+
+    The reward is 0 until the episode ends and then the final compactness ``C`` (mean over used
+    containers), as in the paper.
+    """
+
+    def __init__(self, config: EnvConfig = EnvConfig()):
+        self.config = config
+        self.instance: Instance | None = None
+
+    # -- episode ------------------------------------------------------------------------------
+    def reset(self, instance: Instance) -> Observation:
+        """Start packing ``instance``; raises ``ValueError`` if a box fits no empty container."""
+        sizes = np.asarray(instance.sizes, dtype=np.int64)
+        self.instance = instance
+        self.n = len(sizes)
+        self.extents = oriented_sizes(sizes)
+        fits = np.all(self.extents <= np.array(self.config.container_size), axis=1)
+        too_big = ~fits.reshape(self.n, N_STATES).any(axis=1)
+        if too_big.any():
+            i = int(np.flatnonzero(too_big)[0])
+            raise ValueError(f"instance {instance.id!r} box {i} of size {sizes[i].tolist()} fits the "
+                             f"container {list(self.config.container_size)} in no orientation")
+        self.volumes = sizes.prod(axis=1)
+        self.precedence = extract_precedence(sizes, instance.positions, self.config.gripper_width)
+        self.alive = np.ones(self.n, dtype=bool)
+        self.containers: list[Container] = []
+        self._evaluations: list[tuple[np.ndarray, np.ndarray]] = []
+        self.done = False
+        self.stuck = False
+        self._open_container()
+        self._observe()
+        self._settle()
+        return self.observation
+
+    def step(self, j: int, k: int) -> tuple[Observation, float, bool, dict]:
+        """Pack state ``j`` at EMS ``k``; returns ``(observation, reward, done, info)``.
+
+        Raises ``ValueError`` for an invalid pair or a step after the end: no silent fallback.
+        """
+        if self.done:
+            raise ValueError("episode is over; call reset()")
+        obs = self.observation
+        if not (0 <= j < len(obs.valid) and 0 <= k < obs.valid.shape[1]) or not obs.valid[j, k]:
+            raise ValueError(f"pair (state {j}, EMS {k}) is not valid in this state")
+        box, state = divmod(int(j), N_STATES)
+        c = int(obs.ems_container[k])
+        self.containers[c].place(box, state, self.extents[j], int(obs.ems[k, 0]), int(obs.ems[k, 1]))
+        self.alive[box] = False
+        self._evaluations[c] = None
+        self._observe()
+        self._settle()
+        reward = self.metrics().C if self.done else 0.0
+        return self.observation, reward, self.done, {"placed_in": c}
+
+    def metrics(self) -> EpisodeMetrics:
+        """Metrics of the episode so far (final once ``done``)."""
+        return episode_metrics([c.packed_volume for c in self.containers],
+                               self.containers[0].volume, int(self.volumes.sum()),
+                               packed=int((~self.alive).sum()), total=self.n,
+                               multi=self.config.target.multi)
+
+    @property
+    def placements(self) -> list[list[Placement]]:
+        """The placements of every opened container."""
+        return [c.placements for c in self.containers]
+
+    # -- internals ----------------------------------------------------------------------------
+    def _open_container(self) -> None:
+        self.containers.append(Container(self.config.container_size, self.n,
+                                         self.config.constrained_ems, self.config.shrink))
+        self._evaluations.append(None)
+
+    def _usable(self) -> list[int]:
+        """Containers that take boxes under the target setting."""
+        if self.config.target is Target.MULTI_ALL:
+            return list(range(len(self.containers)))
+        return [len(self.containers) - 1]
+
+    def _observe(self) -> None:
+        alive_states = np.repeat(self.alive, N_STATES)
+        access = accessible_axes(self.precedence, self.alive)  # (n, 3)
+        accessible = alive_states & access[np.arange(self.n * N_STATES) // N_STATES,
+                                           np.tile(np.arange(N_STATES) // 2, self.n)]
+        usable = self._usable()
+        for c in usable:
+            if self._evaluations[c] is None:
+                self._evaluations[c] = self.containers[c].evaluate(self.extents, alive_states)
+        valid = [self._evaluations[c][0] & accessible[:, None] for c in usable]
+        self.observation = Observation(
+            state_sizes=self.extents.astype(np.int32),
+            state_precedence=state_precedence(self.precedence, self.alive),
+            state_alive=alive_states,
+            state_accessible=accessible,
+            ems=np.concatenate([self.containers[c].ems for c in usable]),
+            ems_container=np.concatenate([np.full(len(self.containers[c].ems), c, np.int32)
+                                          for c in usable]),
+            valid=np.concatenate(valid, axis=1),
+            z_rest=np.concatenate([self._evaluations[c][1] for c in usable], axis=1),
+            heightmap=self.containers[-1].heightmap,
+        )
+
+    def _settle(self) -> None:
+        """Apply the target setting's rules: end the episode, or open a new container."""
+        if not self.alive.any():
+            self.done = True
+            return
+        if self.observation.valid.any():
+            return
+        fresh = not self.containers[-1].placements
+        if not self.config.target.multi or fresh:
+            self.done = True
+            self.stuck = self.config.target.multi
+            return
+        self._open_container()
+        self._observe()
+        self._settle()
