@@ -20,5 +20,7 @@ setup(
     entry_points={"console_scripts": [
         "tapnet-bench = tapnet_policy.bench:main",
         "tapnet-speed-bench = tapnet_policy.speed_bench:main",
+        "tapnet-physics-check = tapnet_policy.physics_check:main",
+        "tapnet-bench-table = tapnet_policy.bench_table:main",
     ]},
 )

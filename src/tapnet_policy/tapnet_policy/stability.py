@@ -151,30 +151,42 @@ def in_convex(hull, n, px, py):
 
 
 @numba.njit(cache=True)
-def _loads_hold(first, mass, center, load, load_moment, on_floor, hull, hull_n, sup_id, sup_frac,
-                sup_point, delta, delta_moment):
-    """Push the extra loads in ``delta`` down the support graph; False if a box would tip.
+def _propagate(first, mass, center, load, load_moment, on_floor, hull, hull_n, sup_id, sup_frac,
+               sup_point, delta, delta_moment, commit):
+    """Push the extra loads in ``delta`` down the support graph.
 
-    Supporters always have lower slots than what they carry, so walking the slots from ``first``
-    down to 0 sees every extra load of a box before passing it on. ``delta`` is left zeroed.
+    With ``commit`` the loads are added to the records; without, each loaded box is checked and the
+    result says whether all of them still stand. Supporters always have lower slots than what they
+    carry, so walking the slots from ``first`` down to 0 sees every extra load of a box before
+    passing it on. A box on one supporter passes a load on where it acts (exact for a rigid box);
+    a box on several splits it by contact area at each contact's centroid. ``delta`` and
+    ``delta_moment`` are left zeroed.
     """
     ok = True
     for b in range(first, -1, -1):
         d = delta[b]
         if d == 0.0:
             continue
-        if ok and not on_floor[b]:
+        if commit:
+            load[b] += d
+            load_moment[b, 0] += delta_moment[b, 0]
+            load_moment[b, 1] += delta_moment[b, 1]
+        elif ok and not on_floor[b]:
             w = mass[b] + load[b] + d
             px = (mass[b] * center[b, 0] + load_moment[b, 0] + delta_moment[b, 0]) / w
             py = (mass[b] * center[b, 1] + load_moment[b, 1] + delta_moment[b, 1]) / w
-            if not in_convex(hull[b], hull_n[b], px, py):
-                ok = False
-            for s in range(sup_id.shape[1]):
-                f = sup_frac[b, s]
-                if f == 0.0:
-                    break
-                t = sup_id[b, s]
-                delta[t] += d * f
+            ok = in_convex(hull[b], hull_n[b], px, py)
+        single = sup_frac.shape[1] < 2 or sup_frac[b, 1] == 0.0
+        for s in range(sup_id.shape[1]):
+            f = sup_frac[b, s]
+            if f == 0.0:
+                break
+            t = sup_id[b, s]
+            delta[t] += d * f
+            if single:
+                delta_moment[t, 0] += delta_moment[b, 0]
+                delta_moment[t, 1] += delta_moment[b, 1]
+            else:
                 delta_moment[t, 0] += d * f * sup_point[b, s, 0]
                 delta_moment[t, 1] += d * f * sup_point[b, s, 1]
         delta[b] = 0.0
@@ -209,8 +221,8 @@ def check_placement(xs, ys, hc, labels, x_cell, y_cell, x0, y0, sx, sy, sz, shri
         delta_moment[b, 0] += m * a / area * 0.5 * (rects[r, 0] + rects[r, 2])
         delta_moment[b, 1] += m * a / area * 0.5 * (rects[r, 1] + rects[r, 3])
         first = max(first, b)
-    return _loads_hold(first, mass, center, load, load_moment, on_floor, hull, hull_n, sup_id,
-                       sup_frac, sup_point, delta, delta_moment), z
+    return _propagate(first, mass, center, load, load_moment, on_floor, hull, hull_n, sup_id,
+                      sup_frac, sup_point, delta, delta_moment, False), z
 
 
 @numba.njit(cache=True)
@@ -263,25 +275,4 @@ def record_placement(rec: SupportRecords, box: int, rects: np.ndarray, rect_labe
         delta[b] += rec.mass[box] * share
         delta_moment[b] += rec.mass[box] * share * rec.sup_point[box, s]
     rec.sup_n[box] = len(supporters)
-    _accumulate_loads(int(supporters.max()), rec.load, rec.load_moment, rec.sup_frac, rec.sup_id,
-                      rec.sup_point, delta, delta_moment)
-
-
-@numba.njit(cache=True)
-def _accumulate_loads(first, load, load_moment, sup_frac, sup_id, sup_point, delta, delta_moment):
-    """Add the loads in ``delta`` to each box and pass them on down, as :func:`_loads_hold` does."""
-    for b in range(first, -1, -1):
-        d = delta[b]
-        if d == 0.0:
-            continue
-        load[b] += d
-        load_moment[b, 0] += delta_moment[b, 0]
-        load_moment[b, 1] += delta_moment[b, 1]
-        for s in range(sup_id.shape[1]):
-            f = sup_frac[b, s]
-            if f == 0.0:
-                break
-            t = sup_id[b, s]
-            delta[t] += d * f
-            delta_moment[t, 0] += d * f * sup_point[b, s, 0]
-            delta_moment[t, 1] += d * f * sup_point[b, s, 1]
+    _propagate(int(supporters.max()), *rec.arrays()[:10], delta, delta_moment, True)

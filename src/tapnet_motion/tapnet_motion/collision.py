@@ -1,0 +1,210 @@
+"""Collision check of joint-space segments against a scene of oriented boxes, with the held box.
+
+Geometry: the UR5e's own collision meshes from the airo-models URDF (loaded by Pinocchio, each replaced
+by its convex hull so coal runs GJK instead of a mesh BVH), a cylinder for the suction tool between the
+flange and the cup, and the held box rigidly on the TCP. The scene is oriented boxes only: table, the
+container's floor and walls, the source boxes and those already packed.
+
+Sampling: segments are phase-synchronised, so each one is the straight joint line ``q0 + f (q1 - q0)``
+whatever its timing. It is checked at fractions ``f`` close enough that no point of the arm or the held
+box moves more than ``check_step_m`` between checks (bound: ``sum_j |dq_j| * REACH_M``). Between checks
+nothing is proven; obstacle sizes already carry the grasp's size margin.
+
+Speed: a bounding-sphere test per (moving part, obstacle) runs in numpy over all samples of a segment
+at once; coal's narrow phase only runs on pairs whose spheres reach the obstacle.
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from .kinematics import Ur5eKinematics
+
+REACH_M = 1.3
+"""Upper bound on the distance of any arm or held-box point from any joint axis, metres."""
+
+# Pairs of robot parts that can touch each other; adjacent links always touch through their joint.
+_SELF_PAIRS = (("tool", "base_link_inertia_0"), ("tool", "shoulder_link_0"), ("tool", "upper_arm_link_0"),
+               ("wrist_2_link_0", "base_link_inertia_0"), ("wrist_2_link_0", "shoulder_link_0"),
+               ("wrist_3_link_0", "shoulder_link_0"), ("wrist_3_link_0", "upper_arm_link_0"),
+               ("forearm_link_0", "base_link_inertia_0"))
+_HELD_PAIRS = ("base_link_inertia_0", "shoulder_link_0", "upper_arm_link_0", "forearm_link_0",
+               "wrist_1_link_0")
+
+
+@dataclass(frozen=True)
+class CollisionConfig:
+    """Tool geometry and check resolution."""
+
+    tool_radius_m: float = 0.03
+    """Radius of the cylinder that stands for the suction tool body, metres."""
+    tool_clearance_m: float = 0.015
+    """The tool cylinder stops this far short of the TCP: the compliant cup itself may touch, metres."""
+    check_step_m: float = 0.02
+    """Largest displacement of any moving point between two checked configurations, metres."""
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """An oriented box in the scene, in the world frame."""
+
+    name: str
+    """Reported in failure reasons, e.g. ``table``, ``container wall +x``, ``box 3``."""
+    world_T_box: np.ndarray
+    """4x4 pose of the box centre."""
+    size_m: np.ndarray
+    """``(3,)`` full extents along the box axes, metres."""
+
+
+@dataclass(frozen=True)
+class Contact:
+    """The first collision found along a segment."""
+
+    fraction: float
+    """Where along the segment's joint line, 0 at its start, 1 at its end."""
+    parts: tuple[str, str]
+    """The two colliding parts: a robot link, ``tool`` or ``held box``, and an obstacle or robot link."""
+
+
+class CollisionChecker:
+    """Collision queries of the UR5e, its tool and a held box against oriented boxes in the world."""
+
+    def __init__(self, kin: Ur5eKinematics, world_T_base: np.ndarray,
+                 config: CollisionConfig = CollisionConfig()):
+        self.kin, self.world_T_base, self.config = kin, np.asarray(world_T_base, dtype=float), config
+        geom_model = pin.buildGeomFromUrdf(kin.model, kin.urdf_path, pin.COLLISION,
+                                         package_dirs=[os.path.dirname(kin.urdf_path)])
+        tool_length = kin.config.tool_offset_m - config.tool_clearance_m
+        tcp = kin.model.frames[kin.tcp_id]
+        tcp_M_tool = pin.SE3(np.eye(3), np.array([0.0, 0.0, -config.tool_clearance_m - tool_length / 2.0]))
+        geom_model.addGeometryObject(pin.GeometryObject("tool", tcp.parentJoint, tcp.placement * tcp_M_tool,
+                                                        coal.Cylinder(config.tool_radius_m, tool_length)))
+        self.tool_T_tcp = tcp_M_tool.inverse().homogeneous
+        self.geom_model = geom_model
+        self._parent_T_joint = np.array([m.homogeneous for m in kin.model.jointPlacements[1:]])
+        self._part_joint = np.array([g.parentJoint for g in geom_model.geometryObjects])
+        self._joint_T_part = np.array([g.placement.homogeneous for g in geom_model.geometryObjects])
+        self.names = [g.name for g in geom_model.geometryObjects]
+        self.shapes, centres, radii = [], [], []
+        for g in geom_model.geometryObjects:
+            shape = g.geometry
+            if isinstance(shape, coal.BVHModelBase):
+                shape.buildConvexHull(True, "Qt")
+                shape = shape.convex
+            shape.computeLocalAABB()
+            self.shapes.append(shape)
+            centres.append(np.array(shape.aabb_center))
+            radii.append(shape.aabb_radius)
+        self.local_centres, self.radii = np.array(centres), np.array(radii)
+        self.self_pairs = np.array([(self.names.index(a), self.names.index(b)) for a, b in _SELF_PAIRS])
+        self.held_partners = np.array([self.names.index(n) for n in _HELD_PAIRS])
+        self._request = coal.DistanceRequest()
+
+    def world_T_parts(self, q: np.ndarray) -> np.ndarray:
+        """``(n, n_parts, 4, 4)`` world poses of the robot collision parts (last: the tool) at ``q`` (n, 6).
+
+        Batched forward kinematics in numpy over the URDF's joint placements (every UR5e joint turns
+        about its own z), one matrix product per joint for all samples at once.
+        """
+        q = np.atleast_2d(q)
+        c, s = np.cos(q), np.sin(q)
+        rot_z = np.zeros(q.shape + (4, 4))
+        rot_z[..., 0, 0], rot_z[..., 0, 1], rot_z[..., 1, 0], rot_z[..., 1, 1] = c, -s, s, c
+        rot_z[..., 2, 2] = rot_z[..., 3, 3] = 1.0
+        joint_poses = [np.broadcast_to(self.world_T_base, (len(q), 4, 4))]
+        for j in range(6):
+            joint_poses.append(joint_poses[-1] @ self._parent_T_joint[j] @ rot_z[:, j])
+        joint_poses = np.stack(joint_poses, axis=1)  # (n, 7, 4, 4): universe, then the six joints
+        return joint_poses[:, self._part_joint] @ self._joint_T_part
+    def check_line(self, q_start: np.ndarray, q_end: np.ndarray, obstacles: list[Obstacle],
+                   held: tuple[np.ndarray, np.ndarray] | None = None,
+                   ignore_contacts_at: float | None = None) -> Contact | None:
+        """The first collision along the joint line ``q_start -> q_end`` (both (6,)), or None.
+
+        ``held`` is ``(tcp_T_box (4x4), size_m (3,))`` of a box on the cup. ``ignore_contacts_at`` (0 or 1)
+        drops held-box/obstacle pairs that already touch at that end of the line: the supports the box
+        is lifted off or set down on, and its neighbours there.
+        """
+        dq = np.asarray(q_end, dtype=float) - np.asarray(q_start, dtype=float)
+        n = max(2, int(np.ceil(np.abs(dq).sum() * REACH_M / self.config.check_step_m)) + 1)
+        fractions = np.linspace(0.0, 1.0, n)
+        poses = self.world_T_parts(q_start + fractions[:, None] * dq)  # (n, parts, 4, 4)
+        names, shapes, radii = list(self.names), list(self.shapes), self.radii
+        centres = (poses[:, :, :3, :3] @ self.local_centres[:, :, None])[..., 0] + poses[:, :, :3, 3]
+        pairs = self.self_pairs
+        if held is not None:
+            tcp_T_box, size_m = held
+            world_T_held = poses[:, -1] @ self.tool_T_tcp @ tcp_T_box
+            poses = np.concatenate([poses, world_T_held[:, None]], axis=1)
+            centres = np.concatenate([centres, world_T_held[:, None, :3, 3]], axis=1)
+            radii = np.append(radii, np.linalg.norm(size_m) / 2.0)
+            names.append("held box")
+            shapes.append(coal.Box(*size_m))
+            held_index = len(names) - 1
+            pairs = np.concatenate([pairs, [(held_index, j) for j in self.held_partners]])
+        step_m = np.abs(dq).sum() * REACH_M / (n - 1)  # bound on any point's motion between samples
+        boxes = [(coal.Box(*ob.size_m), _transform(ob.world_T_box)) for ob in obstacles]
+        near_obstacle = _spheres_reach_boxes(centres, radii, obstacles)  # (n, parts, obstacles)
+        if held is not None and ignore_contacts_at is not None:
+            k = 0 if ignore_contacts_at == 0 else n - 1
+            held_tf = _transform(poses[k, -1])
+            for o, (box, box_tf) in enumerate(boxes):
+                if self._distance(shapes[-1], held_tf, box, box_tf) <= 0.0:
+                    near_obstacle[:, held_index, o] = False
+        gap = np.linalg.norm(centres[:, pairs[:, 0]] - centres[:, pairs[:, 1]], axis=-1)
+        near_self = gap <= radii[pairs[:, 0]] + radii[pairs[:, 1]]  # (n, pairs)
+        # Conservative advancement: a pair found d metres apart cannot touch for the next d / step
+        # samples (d / 2 step for two moving parts), so its narrow phase is skipped there.
+        # Candidate pairs in time order: (sample, part, obstacle) with obstacle -1 - i for self pair i.
+        k_o, p_o, o_o = np.nonzero(near_obstacle)
+        k_s, i_s = np.nonzero(near_self)
+        events = np.concatenate([np.stack([k_o, p_o, o_o], 1), np.stack([k_s, pairs[i_s, 0], -1 - i_s], 1)])
+        events = events[np.argsort(events[:, 0], kind="stable")]
+        next_check, tfs = {}, {}
+        for k, p, o in events.tolist():
+            if next_check.get((p, o), 0) > k:
+                continue
+            tf = tfs.get((k, p)) or tfs.setdefault((k, p), _transform(poses[k, p]))
+            if o >= 0:
+                d = self._distance(shapes[p], tf, *boxes[o])
+                other, moving = obstacles[o].name, 1.0
+            else:
+                b = int(pairs[-1 - o, 1])
+                tf_b = tfs.get((k, b)) or tfs.setdefault((k, b), _transform(poses[k, b]))
+                d = self._distance(shapes[p], tf, shapes[b], tf_b)
+                other, moving = names[b], 2.0
+            if d <= 0.0:
+                return Contact(float(fractions[k]), (names[p], other))
+            next_check[(p, o)] = k + max(1, int(d / (moving * step_m)))
+        return None
+
+    def _distance(self, shape_a, tf_a: coal.Transform3s, shape_b, tf_b: coal.Transform3s) -> float:
+        """coal's narrow-phase distance between two placed shapes, metres (<= 0 when touching)."""
+        result = coal.DistanceResult()
+        coal.distance(shape_a, tf_a, shape_b, tf_b, self._request, result)
+        return result.min_distance
+
+
+def _transform(world_T: np.ndarray) -> coal.Transform3s:
+    """A 4x4 pose as coal's transform."""
+    return coal.Transform3s(world_T[:3, :3], world_T[:3, 3])
+
+
+def _spheres_reach_boxes(centres: np.ndarray, radii: np.ndarray, obstacles: list[Obstacle]) -> np.ndarray:
+    """Whether sphere ``(k, p)`` (centres ``(n, parts, 3)``, radii ``(parts,)``) reaches each obstacle box.
+
+    Returns ``(n, parts, obstacles)`` bool from the exact sphere-to-oriented-box distance.
+    """
+    if not obstacles:
+        return np.zeros(centres.shape[:2] + (0,), dtype=bool)
+    flat = centres.reshape(-1, 3)
+    reach = np.empty((len(flat), len(obstacles)), dtype=bool)
+    for o, ob in enumerate(obstacles):  # one (n * parts, 3) product per obstacle: BLAS, not tiny matmuls
+        local = (flat - ob.world_T_box[:3, 3]) @ ob.world_T_box[:3, :3]
+        outside = np.maximum(np.abs(local) - np.asarray(ob.size_m) / 2.0, 0.0)
+        reach[:, o] = np.einsum("ij,ij->i", outside, outside) <= np.tile(radii, len(centres)) ** 2
+    return reach.reshape(centres.shape[:2] + (len(obstacles),))
