@@ -6,7 +6,7 @@ import pinocchio as pin
 import pytest
 
 from tapnet_motion.bench import main as bench_main
-from tapnet_motion.cell import CellLayout, translation
+from tapnet_motion.cell import translation
 from tapnet_motion.collision import CollisionChecker, Obstacle
 from tapnet_motion.planner import MotionPlanner, PickPlacePlan, PlanFailure, SceneBox
 

@@ -58,24 +58,40 @@ class CompressedHeightmap:
 
 
 @numba.njit(cache=True)
-def _changes(h, labels):
-    """Where a row (``x_change (L-1,)``) or column (``y_change (W-1,)``) differs from the next."""
+def _cell_edges(change):
+    """Cell edges from a per-coordinate change flag, and the cell of every grid coordinate."""
+    edges = np.flatnonzero(change).astype(np.int32)
+    cell = np.empty(len(change), dtype=np.int32)
+    c = -1
+    for u in range(len(change)):
+        if change[u]:
+            c += 1
+        cell[u] = c
+    return edges, cell
+
+
+@numba.njit(cache=True)
+def _compress(h, key):
+    """Numba core of :func:`compress`: edges and cell maps per axis, compressed ``h`` and ``key``."""
     length, width = h.shape
-    x_change = np.zeros(length - 1, dtype=np.bool_)
-    y_change = np.zeros(width - 1, dtype=np.bool_)
+    x_change = np.zeros(length + 1, dtype=np.bool_)
+    y_change = np.zeros(width + 1, dtype=np.bool_)
+    x_change[0] = x_change[length] = y_change[0] = y_change[width] = True
     for x in range(length):
         for y in range(width):
-            if x + 1 < length and (h[x + 1, y] != h[x, y] or labels[x + 1, y] != labels[x, y]):
-                x_change[x] = True
-            if y + 1 < width and (h[x, y + 1] != h[x, y] or labels[x, y + 1] != labels[x, y]):
-                y_change[y] = True
-    return x_change, y_change
-
-
-def _breakpoints(change: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:
-    edges = np.concatenate(([0], np.flatnonzero(change) + 1, [size])).astype(np.int32)
-    cell = np.repeat(np.arange(len(edges), dtype=np.int32), np.append(np.diff(edges), 1))
-    return edges, cell
+            if x + 1 < length and not x_change[x + 1] and (h[x + 1, y] != h[x, y] or key[x + 1, y] != key[x, y]):
+                x_change[x + 1] = True
+            if y + 1 < width and (h[x, y + 1] != h[x, y] or key[x, y + 1] != key[x, y]):
+                y_change[y + 1] = True
+    xs, x_cell = _cell_edges(x_change)
+    ys, y_cell = _cell_edges(y_change)
+    hc = np.empty((len(xs) - 1, len(ys) - 1), dtype=h.dtype)
+    kc = np.empty((len(xs) - 1, len(ys) - 1), dtype=key.dtype)
+    for i in range(len(xs) - 1):
+        for j in range(len(ys) - 1):
+            hc[i, j] = h[xs[i], ys[j]]
+            kc[i, j] = key[xs[i], ys[j]]
+    return xs, x_cell, ys, y_cell, hc, kc
 
 
 def compress(h: np.ndarray, labels: np.ndarray | None = None) -> CompressedHeightmap:
@@ -84,10 +100,6 @@ def compress(h: np.ndarray, labels: np.ndarray | None = None) -> CompressedHeigh
     ``labels`` ``(L, W)``, optional, tells apart touching regions of one height, such as two boxes
     whose tops are level; the stability rule needs to know which box carries a load.
     """
-    length, width = h.shape
-    x_change, y_change = _changes(h, h if labels is None else labels)
-    xs, x_cell = _breakpoints(x_change, length)
-    ys, y_cell = _breakpoints(y_change, width)
-    hc = np.ascontiguousarray(h[xs[:-1]][:, ys[:-1]])
-    lc = None if labels is None else np.ascontiguousarray(labels[xs[:-1]][:, ys[:-1]])
-    return CompressedHeightmap(xs=xs, ys=ys, h=hc, x_cell=x_cell, y_cell=y_cell, labels=lc)
+    xs, x_cell, ys, y_cell, hc, lc = _compress(h, h if labels is None else labels)
+    return CompressedHeightmap(xs=xs, ys=ys, h=hc, x_cell=x_cell, y_cell=y_cell,
+                               labels=None if labels is None else lc)

@@ -17,9 +17,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import numba
 import numpy as np
 
-from tapnet_perception.boxes import N_STATES, vertical_axis
 
 GRIPPER_WIDTH = 10
 """Default clearance in grid units that the gripper needs in front of a face to reach it."""
@@ -83,7 +83,6 @@ def extract_precedence(sizes, positions, gripper_width: int = GRIPPER_WIDTH) -> 
     if gripper_width <= 0:
         raise ValueError(f"gripper_width must be positive, got {gripper_width}")
     hi = lo + sizes
-    n = len(sizes)
 
     overlap = np.minimum(hi[:, None], hi[None]) - np.maximum(lo[:, None], lo[None]) > 0  # (n, n, 3)
     mb = overlap[..., 0] & overlap[..., 1] & (lo[None, :, 2] >= hi[:, None, 2])
@@ -111,17 +110,60 @@ def _alive_blockers(prec: Precedence, alive) -> tuple[np.ndarray, np.ndarray]:
     return prec.mb & alive, prec.ab & alive
 
 
+@numba.njit(cache=True)
+def _blocker_counts(mb, ab, alive):
+    """Per box: alive MB blockers ``(n,)`` and alive AB blockers of each face ``(n, 3, 2)``."""
+    n = mb.shape[0]
+    moves = np.zeros(n, dtype=np.int64)
+    faces = np.zeros((n, 3, 2), dtype=np.int64)
+    for i in range(n):
+        for j in range(n):
+            if not alive[j]:
+                continue
+            if mb[i, j]:
+                moves[i] += 1
+            for a in range(3):
+                for s in range(2):
+                    if ab[i, a, s, j]:
+                        faces[i, a, s] += 1
+    return moves, faces
+
+
 def accessible_axes(prec: Precedence, alive) -> np.ndarray:
     """Which boxes the gripper can pick along which local axis: ``(n, 3)`` bool.
 
     ``alive``: ``(n,)`` bool, the boxes still in the source. Box i can be picked along axis a iff no
     alive box has an MB edge to it and at least one face of axis a has no AB edge from an alive box
-    (paper sec. 3.1). Boxes no longer alive are never accessible.
+    (paper sec. 3.1). Picking a box removes its edges: only alive blockers count. Boxes no longer
+    alive are never accessible.
     """
-    mb, ab = _alive_blockers(prec, alive)
-    free_side = ~ab.any(axis=-1)  # (n, 3, 2)
-    movable = np.asarray(alive, dtype=bool) & ~mb.any(axis=-1)
-    return movable[:, None] & free_side.any(axis=-1)
+    alive = np.asarray(alive, dtype=bool)
+    moves, faces = _blocker_counts(prec.mb, prec.ab, alive)
+    return (alive & (moves == 0))[:, None] & (faces == 0).any(axis=-1)
+
+
+@numba.njit(cache=True)
+def _state_rows(mb, ab, alive, faces):
+    """Numba core of :func:`state_precedence`."""
+    n = mb.shape[0]
+    p = np.zeros((n * 6, 2, n), dtype=np.float32)
+    for i in range(n):
+        chosen = np.zeros((3, n), dtype=np.float32)
+        for a in range(3):
+            if faces[i, a, 0] == 0 or faces[i, a, 1] == 0:
+                continue  # a free face: nothing stands between these states and the gripper
+            cost0 = faces[i, a, 0] + (n + 1) * ab[i, a, 0, i]
+            cost1 = faces[i, a, 1] + (n + 1) * ab[i, a, 1, i]
+            side = 1 if cost1 < cost0 else 0
+            for j in range(n):
+                if alive[j] and ab[i, a, side, j]:
+                    chosen[a, j] = 1.0
+        for s in range(6):
+            for j in range(n):
+                if alive[j] and mb[i, j]:
+                    p[6 * i + s, 0, j] = 1.0
+                p[6 * i + s, 1, j] = chosen[s // 2, j]
+    return p
 
 
 def state_precedence(prec: Precedence, alive) -> np.ndarray:
@@ -138,19 +180,9 @@ def state_precedence(prec: Precedence, alive) -> np.ndarray:
 
     Columns of boxes that are no longer alive are zero.
     """
-    mb, ab = _alive_blockers(prec, alive)
-    n = prec.n
-    counts = ab.sum(axis=-1)  # (n, 3, 2)
-    permanent = ab[np.arange(n), :, :, np.arange(n)]  # (n, 3, 2) self-edge on that face
-    cost = permanent * (n + 1) + counts  # a permanent face costs more than any number of blockers
-    side = (cost[..., 1] < cost[..., 0]).astype(np.int64)  # (n, 3)
-    chosen = np.take_along_axis(ab, side[:, :, None, None], axis=2)[:, :, 0]  # (n, 3, n)
-    chosen = chosen & (counts.min(axis=-1) > 0)[..., None]
-    axis_of_state = [vertical_axis(s) for s in range(N_STATES)]
-    p = np.empty((n, N_STATES, 2, n), dtype=np.float32)
-    p[:, :, 0] = mb[:, None]
-    p[:, :, 1] = chosen[:, axis_of_state]
-    return p.reshape(n * N_STATES, 2, n)
+    alive = np.asarray(alive, dtype=bool)
+    _, faces = _blocker_counts(prec.mb, prec.ab, alive)
+    return _state_rows(prec.mb, prec.ab, alive, faces)
 
 
 def edges(prec: Precedence, alive) -> list[Edge]:

@@ -1,0 +1,212 @@
+"""Source boxes: spawning them casually stacked or in an axis-aligned layout, settling, ground truth.
+
+Box ids are 0, 1, ... in spawn order; they are what the segmentation image and ground_truth.json name.
+Sizes come in integer grid units ((n, 3), as the benchmark's generators give them) and become metres through
+`SimConfig.scale` only. Each box's shapes are `LookConfig.seam_m` smaller than nominal along every axis.
+"""
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+import pybullet as p
+from scipy.spatial.transform import Rotation
+
+from tapnet_sim.config import SimConfig
+from tapnet_sim.frames import matrix_from_pose, pose_from_matrix, translation
+from tapnet_sim.looks import box_rgba, box_visual, cardboard_texture
+from tapnet_sim.workspace import Workspace
+
+DROP_CLEARANCE_M = 0.01
+"""Gap between a dropped box's bounding sphere and the highest surface under it (m)."""
+DROP_WAIT_MAX_S = 0.6
+"""Longest simulated wait for the pile to rest before the next drop (s)."""
+
+
+class SpawnError(ValueError):
+    """A box cannot be spawned: bad size, larger than the source area, outside it, or overlapping another."""
+
+
+@dataclass(frozen=True)
+class BoxTruth:
+    """Ground truth of one box."""
+
+    box_id: int
+    """Index in spawn order."""
+    size_units: np.ndarray
+    """(3,) int nominal size in grid units, along the box's own x, y, z."""
+    size_m: np.ndarray
+    """(3,) nominal size in metres."""
+    world_T_box: np.ndarray
+    """(4, 4) pose of the box centre, axes along its edges."""
+
+
+@dataclass(frozen=True)
+class SettleReport:
+    """How a settle ended."""
+
+    settled: bool
+    """Every box came to rest before `PhysicsConfig.settle_max_s`."""
+    sim_time_s: float
+    """Simulated time stepped (s)."""
+
+
+class Scene(Workspace):
+    """The workspace plus the source boxes spawned into it."""
+
+    def __init__(self, client: int, config: SimConfig):
+        super().__init__(client, config)
+        self.box_bodies: list[int] = []
+        self.box_sizes_units: list[np.ndarray] = []
+        self._texture = cardboard_texture(client) if config.look.style == "cardboard" else None
+
+    # ---- spawning --------------------------------------------------------------------------------------
+    def add_boxes_stacked(self, sizes_units, rng: np.random.Generator) -> SettleReport:
+        """Drop boxes of (n, 3) int sizes with random orientations over the source area and let them settle.
+
+        One box at a time falls from just above the boxes already under its drop point, at a
+        uniform position inside the area (its bounding sphere kept over the area where it fits), with a
+        uniform random orientation; the next box drops once the pile rests (or `DROP_WAIT_MAX_S` passed), so
+        boxes land on the pile as it forms instead of falling far and rolling off the table.
+        """
+        sizes = self._checked_sizes(sizes_units)
+        area = self.config.source
+        too_big = np.flatnonzero(sizes.max(axis=1) * self.config.scale.metres_per_unit > min(area.size_xy_m))
+        if too_big.size:
+            raise SpawnError(f"box {int(too_big[0])} of size {sizes[too_big[0]].tolist()} units is larger than "
+                             f"the source area {area.size_xy_m} m")
+        centre, half_area = np.asarray(area.centre_xy_m), np.asarray(area.size_xy_m) / 2
+        simulated = 0.0
+        for size in sizes:
+            radius = float(np.linalg.norm(self.config.scale.to_m(size))) / 2
+            xy = centre + rng.uniform(-1, 1, 2) * (half_area - np.minimum(radius, half_area))
+            z = self._surface_below(xy, radius) + radius + DROP_CLEARANCE_M
+            self.spawn_box(size, matrix_from_pose((*xy, z), Rotation.random(random_state=rng).as_quat()))
+            simulated += self.settle(DROP_WAIT_MAX_S).sim_time_s
+        final = self.settle()
+        return SettleReport(final.settled, simulated + final.sim_time_s)
+
+    def _surface_below(self, xy: np.ndarray, radius: float) -> float:
+        """Top (world z, m) of the highest box whose bounding box overlaps the square of half side `radius`
+        around `xy`, or of the table: a sphere of `radius` above it cannot start inside any box."""
+        top = self.config.table.top_z_m
+        for body in self.box_bodies:
+            lower, upper = (np.asarray(corner) for corner in p.getAABB(body, physicsClientId=self.client))
+            if np.all(lower[:2] < xy + radius) and np.all(xy - radius < upper[:2]):
+                top = max(top, float(upper[2]))
+        return top
+
+    def step(self, duration_s: float) -> None:
+        """Run physics for `duration_s` of simulated time."""
+        for _ in range(round(duration_s * self.config.physics.physics_hz)):
+            p.stepSimulation(physicsClientId=self.client)
+
+    def add_boxes_layout(self, sizes_units, min_corners_units) -> SettleReport:
+        """Place axis-aligned boxes of (n, 3) int sizes at (n, 3) int min corners in the source grid frame.
+
+        The source grid frame has its origin at the source area's min corner on the table top and the world's
+        axes. Boxes must lie inside the area's footprint and must not overlap; they rest on what is below.
+        """
+        sizes = self._checked_sizes(sizes_units)
+        corners = np.asarray(min_corners_units)
+        if corners.shape != sizes.shape or not np.issubdtype(corners.dtype, np.integer):
+            raise SpawnError(f"min corners must be integer grid units shaped like the sizes {sizes.shape}, "
+                             f"got {corners.dtype} {corners.shape}")
+        area_units = self.config.scale.to_units(self.config.source.size_xy_m)
+        for i, (size, corner) in enumerate(zip(sizes, corners)):
+            if np.any(corner < 0) or np.any(corner[:2] + size[:2] > area_units + 1e-9):
+                raise SpawnError(f"box {i} at {corner.tolist()} of size {size.tolist()} units is outside the "
+                                 f"source area of {area_units.tolist()} units")
+            for j in range(i):
+                if np.all(corner < corners[j] + sizes[j]) and np.all(corners[j] < corner + size):
+                    raise SpawnError(f"box {i} at {corner.tolist()} overlaps box {j} at {corners[j].tolist()}")
+        for size, corner in zip(sizes, corners):
+            self.spawn_box(size, self.source_world_T_grid @ translation(self.config.scale.to_m(corner + size / 2)))
+        return self.settle()
+
+    @property
+    def source_world_T_grid(self) -> np.ndarray:
+        """(4, 4) pose of the source grid frame: the area's min corner on the table top, world axes."""
+        area = self.config.source
+        xy = np.asarray(area.centre_xy_m) - np.asarray(area.size_xy_m) / 2
+        return translation((*xy, self.config.table.top_z_m))
+
+    def _checked_sizes(self, sizes_units) -> np.ndarray:
+        sizes = np.asarray(sizes_units)
+        if sizes.ndim != 2 or sizes.shape[1] != 3 or not np.issubdtype(sizes.dtype, np.integer):
+            raise SpawnError(f"box sizes must be an (n, 3) integer array of grid units, got {sizes.dtype} "
+                             f"{sizes.shape}")
+        bad = np.flatnonzero(np.any(sizes <= 0, axis=1))
+        if bad.size:
+            raise SpawnError(f"box {int(bad[0])} has a non-positive size {sizes[bad[0]].tolist()} units")
+        return sizes
+
+    def spawn_box(self, size_units: np.ndarray, world_T_box: np.ndarray) -> int:
+        """Add one box of (3,) int size at (4, 4) `world_T_box` without settling; returns its id."""
+        size_m = self.config.scale.to_m(size_units)
+        half = (size_m - self.config.look.seam_m) / 2
+        box_id = len(self.box_bodies)
+        client = self.client
+        collision = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=client)
+        visual = box_visual(client, half, box_rgba(box_id, self.config.look))
+        position, orientation = pose_from_matrix(world_T_box)
+        mass = self.config.physics.box_density_kgpm3 * float(np.prod(size_m))
+        body = p.createMultiBody(mass, collision, visual, position, orientation, physicsClientId=client)
+        p.changeDynamics(body, -1, lateralFriction=self.config.physics.friction, physicsClientId=client)
+        if self._texture is not None:
+            p.changeVisualShape(body, -1, textureUniqueId=self._texture, physicsClientId=client)
+        self.box_bodies.append(body)
+        self.box_sizes_units.append(np.asarray(size_units, dtype=np.int64))
+        return box_id
+
+    def remove_last_box(self) -> None:
+        """Remove the most recently spawned box (ids of the others stay)."""
+        p.removeBody(self.box_bodies.pop(), physicsClientId=self.client)
+        self.box_sizes_units.pop()
+
+    # ---- physics ---------------------------------------------------------------------------------------
+    def settle(self, max_s: Optional[float] = None) -> SettleReport:
+        """Step physics until every box rests (see PhysicsConfig) or `max_s` (default `settle_max_s`) passed.
+
+        Settling steps at `PhysicsConfig.settle_hz` (boxes alone need no finer step), then restores the
+        control-rate step `physics_hz`.
+        """
+        physics = self.config.physics
+        max_steps = round((physics.settle_max_s if max_s is None else max_s) * physics.settle_hz)
+        check_every = max(1, physics.settle_hz // 60)
+        p.setTimeStep(1.0 / physics.settle_hz, physicsClientId=self.client)
+        try:
+            for step in range(check_every, max_steps + check_every, check_every):
+                for _ in range(check_every):
+                    p.stepSimulation(physicsClientId=self.client)
+                if self._at_rest():
+                    return SettleReport(True, step / physics.settle_hz)
+            return SettleReport(False, max_steps / physics.settle_hz)
+        finally:
+            p.setTimeStep(1.0 / physics.physics_hz, physicsClientId=self.client)
+
+    def _at_rest(self) -> bool:
+        physics = self.config.physics
+        for body in self.box_bodies:
+            linear, angular = p.getBaseVelocity(body, physicsClientId=self.client)
+            if np.linalg.norm(linear) > physics.settle_speed_mps or np.linalg.norm(angular) > physics.settle_spin_radps:
+                return False
+        return True
+
+    # ---- ground truth ----------------------------------------------------------------------------------
+    def world_T_box(self, box_id: int) -> np.ndarray:
+        """(4, 4) current pose of box `box_id`'s centre."""
+        return matrix_from_pose(*p.getBasePositionAndOrientation(self.box_bodies[box_id], physicsClientId=self.client))
+
+    def boxes(self) -> list[BoxTruth]:
+        """Ground truth of every box, in id order."""
+        return [BoxTruth(i, size.copy(), self.config.scale.to_m(size), self.world_T_box(i))
+                for i, size in enumerate(self.box_sizes_units)]
+
+    def box_id_of_body(self, body: int) -> int:
+        """Box id of pybullet body `body`, or -1 where it is not a box."""
+        return self.box_bodies.index(body) if body in self.box_bodies else -1
+
+    def container_contents(self) -> list[list[int]]:
+        """For each container, the ids of the boxes whose centre is inside it."""
+        centres = [self.world_T_box(i)[:3, 3] for i in range(len(self.box_bodies))]
+        return [[i for i, c in enumerate(centres) if container.contains(c)] for container in self.containers]
