@@ -4,7 +4,8 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.tapnet-setup
 PACKAGES := src/tapnet_perception src/tapnet_policy src/tapnet_motion src/tapnet_sim
-APT_PACKAGES := iproute2 libusb-1.0-0
+APT_PACKAGES := iproute2 libusb-1.0-0 cmake g++
+INTERFACES := $(wildcard msg/CMakeLists.txt msg/package.xml msg/*/*.msg msg/*/*.srv msg/*/*.action)
 # DDS stays on this machine in every process started from here (see shared notes: loopback only).
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export PYTHONHASHSEED := 0
@@ -13,12 +14,15 @@ export PYTHONHASHSEED := 0
 
 setup: $(STAMP)
 
-$(STAMP): requirements.txt Makefile $(foreach p,$(PACKAGES),$(p)/setup.py)
+$(STAMP): requirements.txt requirements-ros.txt tools/ros_setup.py $(INTERFACES) Makefile \
+          $(foreach p,$(PACKAGES),$(p)/setup.py)
 	@missing=""; for p in $(APT_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
 	if [ -n "$$missing" ]; then echo "apt: installing$$missing"; \
 	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing; fi
 	@[ -x $(PY) ] || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --disable-pip-version-check -r requirements.txt
+	$(PY) -m pip install -q --disable-pip-version-check -r requirements-ros.txt
+	$(PY) tools/ros_setup.py
 	$(PY) -m pip install -q --disable-pip-version-check --no-deps --no-build-isolation $(foreach p,$(PACKAGES),-e $(p))
 	@touch $(STAMP)
 

@@ -15,6 +15,8 @@ ALLOWED = {
     "tapnet_motion": set(),
     "tapnet_sim": {"tapnet_perception", "tapnet_policy.generators", "tapnet_policy.instances"},
 }
+# Benchmarks may drive the simulated cell to measure a library in it; nothing else may.
+BENCH_ALLOWED = {"tapnet_motion.bench": {"tapnet_sim"}, "tapnet_perception.perception_bench": {"tapnet_sim"}}
 
 
 def modules(package):
@@ -43,7 +45,8 @@ def test_architecture__imports_point_one_way(package):
         for name in imported(path):
             other = name.split(".")[0]
             if other in PACKAGES and other != package:
-                assert any(name == a or name.startswith(a + ".") for a in ALLOWED[package]), \
+                allowed = ALLOWED[package] | BENCH_ALLOWED.get(module, set())
+                assert any(name == a or name.startswith(a + ".") for a in allowed), \
                     f"{module} imports {name}"
 
 
