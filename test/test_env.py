@@ -6,6 +6,7 @@ from tapnet_policy.baselines import GreedyEMS, LowestTop, RandomPolicy
 from tapnet_policy.env import EnvConfig, TapEnv
 from tapnet_policy.instances import Instance, make_instances
 from tapnet_policy.metrics import episode_metrics
+from tapnet_perception.precedence import extract_precedence
 from tapnet_policy.settings import Target
 
 
@@ -113,3 +114,21 @@ def test_env__every_policy_packs_only_valid_stable_boxes(target):
 def test_metrics__delta_counts_ideal_containers():
     m = episode_metrics([600_000, 500_000, 0], 1_000_000, 1_150_000, packed=5, total=5, multi=True)
     assert (m.N_t, m.delta_N_t) == (2, 0) and m.C == pytest.approx(0.55)
+
+
+def test_env__restore_replays_containers_and_takes_a_perceived_source():
+    env = TapEnv(EnvConfig(target=Target.MULTI_LAST))
+    inst = make_instances("rand", 1, 12, 2)[0]
+    run(env, inst, GreedyEMS())
+    packed = env.placements
+    heightmaps = [c.heightmap.copy() for c in env.containers]
+    sizes = np.array([[30, 20, 10], [10, 10, 10]])
+    obs = env.restore(sizes, extract_precedence(sizes, np.array([[0, 0, 0], [50, 0, 0]])), packed)
+    assert [c.placements for c in env.containers] == packed
+    for c, h in zip(env.containers, heightmaps):
+        np.testing.assert_array_equal(c.heightmap, h)
+    assert obs.state_sizes.shape == (12, 3) and set(obs.ems_container) == {len(packed) - 1}
+    held_only = np.zeros(12, bool)
+    held_only[[10, 11]] = True  # box 1 held along its local Z: states 4 and 5
+    obs = env.restore(sizes, extract_precedence(sizes, np.array([[0, 0, 0], [50, 0, 0]])), packed, held_only)
+    assert set(np.nonzero(obs.valid)[0]) <= {10, 11} and obs.valid.any()

@@ -16,7 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from tapnet_perception.boxes import N_STATES, oriented_sizes
-from tapnet_perception.precedence import accessible_axes, extract_precedence, state_precedence
+from tapnet_perception.precedence import Precedence, accessible_axes, extract_precedence, \
+    state_precedence
 
 from .container import Container, Placement
 from .instances import Instance
@@ -81,26 +82,39 @@ class TapEnv:
     # -- episode ------------------------------------------------------------------------------
     def reset(self, instance: Instance) -> Observation:
         """Start packing ``instance``; raises ``ValueError`` if a box fits no empty container."""
-        sizes = np.asarray(instance.sizes, dtype=np.int64)
+        sizes = self._checked_sizes(instance.sizes, instance.id)
         self.instance = instance
-        self.n = len(sizes)
-        self.extents = oriented_sizes(sizes)
-        fits = np.all(self.extents <= np.array(self.config.container_size), axis=1)
-        too_big = ~fits.reshape(self.n, N_STATES).any(axis=1)
-        if too_big.any():
-            i = int(np.flatnonzero(too_big)[0])
-            raise ValueError(f"instance {instance.id!r} box {i} of size {sizes[i].tolist()} fits the "
-                             f"container {list(self.config.container_size)} in no orientation")
-        self.volumes = sizes.prod(axis=1)
-        self.precedence = extract_precedence(sizes, instance.positions, self.config.gripper_width)
-        self.alive = np.ones(self.n, dtype=bool)
+        self._set_source(sizes, extract_precedence(sizes, instance.positions, self.config.gripper_width))
         self.containers: list[Container] = []
-        self._evaluations: list[tuple[np.ndarray, np.ndarray]] = []
+        self._evaluations: list[tuple[np.ndarray, np.ndarray] | None] = []
         self.done = False
         self.stuck = False
         self._open_container()
         self._observe()
         self._settle()
+        return self.observation
+
+    def restore(self, sizes, precedence: Precedence, placements: list[list[Placement]],
+                state_filter: np.ndarray | None = None) -> Observation:
+        """Rebuild a live cell's state: a perceived source and containers already packed.
+
+        The cell re-perceives its source after every pick, so the boxes (``sizes (n, 3)`` in grid
+        units, as perceived, with their ``precedence``) are new each time, while the containers hold
+        what was really placed; ``placements`` replays them, one list a container, the last one open.
+        ``state_filter (6 n,)`` bool restricts the states a decision may use (the re-evaluation of a
+        box already held along one axis). Containers are not opened here: when nothing fits, the
+        observation has no valid pair and the cell decides.
+        """
+        sizes = self._checked_sizes(sizes, "perceived scene")
+        self.instance = None
+        self._set_source(sizes, precedence, state_filter)
+        self.containers, self._evaluations = [], []
+        for packed in placements or [[]]:
+            self._open_container(capacity=len(packed) + self.n)
+            for p in packed:
+                self.containers[-1].place(p.box, p.state, p.extent, p.position[0], p.position[1])
+        self.done = self.stuck = False
+        self._observe()
         return self.observation
 
     def step(self, j: int, k: int) -> tuple[Observation, float, bool, dict]:
@@ -136,8 +150,29 @@ class TapEnv:
         return [c.placements for c in self.containers]
 
     # -- internals ----------------------------------------------------------------------------
-    def _open_container(self) -> None:
-        self.containers.append(Container(self.config.container_size, self.n,
+    def _checked_sizes(self, sizes, name: str) -> np.ndarray:
+        sizes = np.asarray(sizes, dtype=np.int64).reshape(-1, 3)
+        extents = oriented_sizes(sizes)
+        fits = np.all(extents <= np.array(self.config.container_size), axis=1)
+        too_big = ~fits.reshape(len(sizes), N_STATES).any(axis=1)
+        if too_big.any():
+            i = int(np.flatnonzero(too_big)[0])
+            raise ValueError(f"{name!r}: box {i} of size {sizes[i].tolist()} fits the container "
+                             f"{list(self.config.container_size)} in no orientation")
+        return sizes
+
+    def _set_source(self, sizes: np.ndarray, precedence: Precedence, state_filter=None) -> None:
+        self.n = len(sizes)
+        self.extents = oriented_sizes(sizes)
+        self.volumes = sizes.prod(axis=1)
+        self.precedence = precedence
+        self.alive = np.ones(self.n, dtype=bool)
+        self.state_filter = (np.ones(self.n * N_STATES, dtype=bool) if state_filter is None
+                             else np.asarray(state_filter, dtype=bool))
+
+    def _open_container(self, capacity: int | None = None) -> None:
+        """Add an empty container with room for ``capacity`` boxes (default: the source's)."""
+        self.containers.append(Container(self.config.container_size, capacity or self.n,
                                          self.config.constrained_ems, self.config.shrink))
         self._evaluations.append(None)
 
@@ -150,8 +185,8 @@ class TapEnv:
     def _observe(self) -> None:
         alive_states = np.repeat(self.alive, N_STATES)
         access = accessible_axes(self.precedence, self.alive)  # (n, 3)
-        accessible = alive_states & access[np.arange(self.n * N_STATES) // N_STATES,
-                                           np.tile(np.arange(N_STATES) // 2, self.n)]
+        accessible = alive_states & self.state_filter & access[
+            np.arange(self.n * N_STATES) // N_STATES, np.tile(np.arange(N_STATES) // 2, self.n)]
         usable = self._usable()
         for c in usable:
             if self._evaluations[c] is None:
