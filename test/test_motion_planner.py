@@ -10,7 +10,7 @@ from tapnet_motion.cell import translation
 from tapnet_motion.collision import CollisionChecker, Obstacle
 from tapnet_motion.planner import MotionPlanner, PickPlacePlan, PlanFailure, SceneBox
 
-TARGET = SceneBox(0, translation(0.55, -0.20, 0.05), np.array([0.12, 0.10, 0.10]))
+TARGET = SceneBox(0, translation(0.0, -0.5, 0.80), np.array([0.12, 0.10, 0.10]))
 SLOT_CORNER, SLOT_EXTENT = np.array([0.10, 0.08, 0.0]), np.array([0.124, 0.104, 0.104])
 
 
@@ -35,8 +35,8 @@ def test_plan_pick_place__top_grasp_plan_is_at_rest_and_places_the_box(planner, 
     np.testing.assert_allclose(traj.qd[[0, -1]], 0.0, atol=1e-9)
     assert traj.t_s[-1] == pytest.approx(plan.duration_s)
     release = next(seg for seg in plan.segments if seg.name == "release")
-    base_T_tcp = planner.kin.fk(release.q_start)
-    np.testing.assert_allclose(base_T_tcp[:3, 3], plan.world_T_tool_place[:3, 3], atol=1e-4)
+    world_T_tcp = np.asarray(planner.layout.world_T_base) @ planner.kin.fk(release.q_start)
+    np.testing.assert_allclose(world_T_tcp[:3, 3], plan.world_T_tool_place[:3, 3], atol=1e-4)
     container_p_box = plan.world_T_box_placed[:3, 3] - planner.layout.world_T_container[:3, 3]
     np.testing.assert_allclose(container_p_box[:2], SLOT_CORNER[:2] + SLOT_EXTENT[:2] / 2, atol=1e-12)
 
@@ -47,17 +47,17 @@ def test_plan_pick_place__box_missing_from_scene_fails(planner, q_home):
 
 
 def test_plan_pick_place__unreachable_pick_fails_with_ik_reason(planner, q_home):
-    far = SceneBox(0, translation(1.4, 0.0, 0.05), np.array([0.1, 0.1, 0.1]))
+    far = SceneBox(0, translation(1.4, 0.0, 0.80), np.array([0.1, 0.1, 0.1]))
     result = planner.plan_pick_place([far], 0, 4, 1, SLOT_CORNER, SLOT_EXTENT, q_home)
     assert isinstance(result, PlanFailure)
     assert result.reason.startswith("no IK") and "out of reach" in result.reason
 
 
 def test_plan_pick_place__slab_over_the_target_blocks_the_approach(planner, q_home):
-    shelf = SceneBox(1, translation(0.55, -0.20, 0.30), np.array([0.30, 0.30, 0.02]))
+    shelf = SceneBox(1, translation(0.0, -0.5, 1.05), np.array([0.30, 0.30, 0.02]))
     result = planner.plan_pick_place([TARGET, shelf], 0, 4, 1, SLOT_CORNER, SLOT_EXTENT, q_home)
     assert isinstance(result, PlanFailure)
-    assert result.reason.startswith("collision of") and "with box 1 at t=" in result.reason
+    assert result.reason.startswith("collision of") and "with box 1 at " in result.reason
     assert "(approach)" in result.reason
 
 
@@ -69,7 +69,8 @@ def test_check_line__batched_fk_matches_pinocchio_geometry(planner):
     for k in range(5):
         pin.forwardKinematics(planner.kin.model, planner.kin.data, q[k])
         pin.updateGeometryPlacements(planner.kin.model, planner.kin.data, checker.geom_model, geom_data)
-        np.testing.assert_allclose(poses[k], [m.homogeneous for m in geom_data.oMg], atol=1e-12)
+        world_T_base = np.asarray(planner.layout.world_T_base)
+        np.testing.assert_allclose(poses[k], [world_T_base @ m.homogeneous for m in geom_data.oMg], atol=1e-12)
 
 
 def test_check_line__held_box_hits_wall_but_not_its_support(planner):
@@ -77,7 +78,7 @@ def test_check_line__held_box_hits_wall_but_not_its_support(planner):
     q = np.array([-0.3, -1.6, 1.8, -1.77, -1.571, 0.0])
     base_T_tcp = planner.kin.fk(q)
     tcp_T_box = translation(0.0, 0.0, 0.05)
-    world_T_box = base_T_tcp @ tcp_T_box
+    world_T_box = np.asarray(planner.layout.world_T_base) @ base_T_tcp @ tcp_T_box
     support = Obstacle("support", translation(*(world_T_box[:3, 3] - [0, 0, 0.1])), np.array([0.3, 0.3, 0.1]))
     up = planner.kin.ik(base_T_tcp @ translation(0, 0, -0.1), q)  # tcp z points down: -z is up
     held = (tcp_T_box, np.array([0.1, 0.1, 0.1]))
@@ -88,7 +89,7 @@ def test_check_line__held_box_hits_wall_but_not_its_support(planner):
 
 def test_bench_main__writes_summary(tmp_path):
     out = tmp_path / "bench.json"
-    bench_main(["--picks", "3", "--seed", "0", "--out", str(out)])
+    bench_main(["--picks", "3", "--seed", "0", "--no-sim", "--out", str(out)])
     summary = json.loads(out.read_text())["summary"]
     assert summary["picks"] == 3
     assert 0.0 <= summary["success_rate"] <= 1.0

@@ -9,7 +9,7 @@ from tapnet_sim.cell import Cell
 from tapnet_sim.config import CameraConfig, DepthNoiseConfig, SimConfig
 
 LAYOUT_SIZES = np.array([[30, 20, 10], [25, 25, 25], [20, 30, 20], [15, 40, 15]])
-LAYOUT_CORNERS = np.array([[0, 0, 0], [50, 0, 0], [0, 50, 0], [60, 55, 0]])
+LAYOUT_CORNERS = np.array([[0, 0, 0], [50, 0, 0], [0, 50, 0], [100, 95, 0]])
 
 
 @pytest.fixture(scope="module")

@@ -15,6 +15,8 @@ def fake_generators(monkeypatch):
     """A stand-in for tapnet_policy.generators (written elsewhere): fixed-range random sizes in units."""
     module = types.ModuleType("tapnet_policy.generators")
     module.generate = lambda kind, n, rng: rng.integers(12, 35, (n, 3))
+    module.source_layout = lambda sizes: np.column_stack([np.cumsum(sizes[:, 0]) - sizes[:, 0],
+                                                          np.zeros((len(sizes), 2), int)])
     monkeypatch.setitem(sys.modules, "tapnet_policy.generators", module)
 
 
@@ -34,6 +36,15 @@ def test_cli__scene_writes_both_camera_folders_and_ground_truth(tmp_path, fake_g
     assert all(len(box["world_T_box"]) == 16 for box in truth["boxes"])
     assert sum(box["visible_pixels"]["source"] for box in truth["boxes"]) > 1000
     assert (tmp_path / "overview.png").exists()
+
+
+def test_cli__layout_puts_boxes_at_the_source_layout_corners(tmp_path, fake_generators):
+    assert cli.main(["scene", "--seed", "2", "--boxes", "3", "--out", str(tmp_path), "--layout"]) == 0
+    truth = json.loads((tmp_path / "ground_truth.json").read_text())
+    sizes = np.array([box["size_units"] for box in truth["boxes"]])
+    centres_x = np.array([box["world_T_box"][3] for box in truth["boxes"]])
+    expected = -0.28 + 0.004 * (np.cumsum(sizes[:, 0]) - sizes[:, 0] / 2)   # area min corner x, 4 mm a unit
+    np.testing.assert_allclose(centres_x, expected, atol=5e-4)
 
 
 def test_bench__writes_settle_and_render_figures(tmp_path):

@@ -28,9 +28,10 @@ def test_robot__tip_hangs_cup_length_below_tool0_pointing_down_at_home(cell):
     world_T_tip = cell.robot.world_T_tip()
     np.testing.assert_allclose(world_T_tip[:3, 2], [0, 0, -1], atol=1e-4)
     # UR5e DH at home: upper arm up (d1 + a2), forearm and wrist 2 horizontal (a3 + d5 out, d4 sideways),
-    # wrist 3 down (d6), then the 5 cm cup.
+    # wrist 3 down (d6), then the suction tool.
     tip_in_base = world_T_tip[:3, 3] - cell.scene.world_T_robot_base[:3, 3]
-    assert tip_in_base[2] == pytest.approx(0.1625 + 0.425 - 0.0996 - 0.05, abs=1e-3)
+    assert cell.config.robot.cup_length_m == 0.15
+    assert tip_in_base[2] == pytest.approx(0.1625 + 0.425 - 0.0996 - 0.15, abs=1e-3)
     assert np.hypot(*tip_in_base[:2]) == pytest.approx(np.hypot(0.3922 + 0.0997, 0.1333), abs=1e-3)
 
 

@@ -17,5 +17,8 @@ setup(
     maintainer_email="maintainers@tapnet.dev",
     description=open("package.xml").read().split("<description>")[1].split("</description>")[0],
     license="Apache-2.0",
-    entry_points={"console_scripts": []},
+    entry_points={"console_scripts": [
+        "tapnet-perceive = tapnet_perception.perceive_cli:main",
+        "tapnet-perception-bench = tapnet_perception.perception_bench:main",
+    ]},
 )

@@ -1,15 +1,23 @@
-"""Pick-and-place planning benchmark over random, reachable pick/place pairs in the default cell.
+"""Pick-and-place benchmark: plans executed on the simulated UR5e, or planning alone with ``--no-sim``.
 
-Each trial draws a scene on the source table (``cell.py``): a target box and up to ``--clutter`` other
-boxes, each resting on one of its faces with a random yaw, not overlapping; a packing state whose
-grasped face does not face down; and a slot on the container floor that fits the box in that state.
-Pairs whose pick or place pose has no IK solution are redrawn, so the success rate measures collision
-and path failures, not reach. Every plan starts from the cell's home configuration.
+Simulated (the default): each scene drops 20 RAND boxes casually into the source area of the simulator's
+cell (``tapnet_sim``) and lets them settle. The planner's scene is the simulator's ground truth (box
+poses and sizes), its cell ``CellLayout(**motion_layout_params(config))``. A pick takes a box whose top
+face is free (rays from above hit it first) from that face, keeps the face up and packs the box into
+the container at the deepest-bottom-left spot of the container's height map, in the better of the two
+90-degree turns. The plan's joint trajectory is executed on the simulated arm, the suction cup switched
+on and off at its dwells, the scene settled; the box's resting pose is compared with the planned one.
+Each pick starts where the last one left the arm. A scene ends when the container or the pickable boxes
+run out.
 
-    python -m tapnet_motion.bench --picks 200 --seed 0 --out out/motion_bench.json
+``--no-sim``: planning only, in the same cell, from its home pose, over random scenes of up to
+``--clutter`` boxes resting on the source area with random faces down and yaws; the first is grasped from
+its top face, in a random one of the two packing states that keep it up, into a random slot on the
+container floor. Pairs whose pick or place pose has no IK solution are redrawn.
 
-Writes JSON ``{"summary": {...}, "failures": {reason: count}}``; placement errors come later, from
-executing the plans in the simulator.
+    tapnet-motion-bench --picks 200 --seed 0 --out out/motion_bench.json [--no-sim]
+
+Writes JSON ``{"summary": {...}, "failures": {reason: count}}``.
 """
 from __future__ import annotations
 
@@ -24,19 +32,33 @@ import numpy as np
 from .cell import CellLayout
 from .grasp import GraspFailure, container_axes, place_tool_pose, placed_box_poses, plan_grasp
 from .kinematics import IkFailure
-from .planner import MotionPlanner, PlanFailure, SceneBox
+from .planner import MotionPlanner, PickPlacePlan, PlanFailure, PlannerConfig, SceneBox
 
+SCENE_BOXES = 20
+"""Boxes dropped into the source area per simulated scene."""
+UNIT_M = 0.004
+"""Grid unit of the container height map, metres (the simulator's default scale)."""
+GAP_UNITS = 1
+"""Free grid units kept around every placed box and along the walls: the placed boxes' real poses and
+the held box's swing stay clear of their neighbours."""
+TOLERANCE_MM, TOLERANCE_DEG = 2.0, 1.0
+"""A placement succeeds when the box rests within this of its planned pose."""
+MAX_TILT_COS = np.cos(np.radians(30.0))
+"""Boxes whose upward face tilts more than 30 degrees from level are not picked."""
+SAMPLE_HZ = 100.0
+"""Rate the plan is sampled at for the simulator, which interpolates linearly between samples."""
 SIZE_RANGE_M = (0.06, 0.16)
-"""Box extents are drawn uniformly from this range, metres."""
+"""``--no-sim``: box extents are drawn uniformly from this range, metres."""
 _AXIS_UP = (np.array([[0, 0, 1], [0, 1, 0], [-1, 0, 0]], float),  # local X up
             np.array([[1, 0, 0], [0, 0, 1], [0, -1, 0]], float),  # local Y up
             np.eye(3))                                          # local Z up
 
 
+# ---- planning only -------------------------------------------------------------------------------------
 def random_scene(rng: np.random.Generator, layout: CellLayout, clutter: int) -> list[SceneBox]:
-    """Boxes resting on the table with random faces down and yaws; the first one is the target."""
+    """Boxes resting on the source area with random faces down and yaws; the first one is the target."""
     boxes: list[SceneBox] = []
-    (x0, y0), (x1, y1) = layout.table_min_xy, layout.table_max_xy
+    (x0, y0), (x1, y1) = layout.source_min_xy, layout.source_max_xy
     for _ in range(50 * (clutter + 1)):
         size = rng.uniform(*SIZE_RANGE_M, 3)
         up = int(rng.integers(3))
@@ -47,7 +69,8 @@ def random_scene(rng: np.random.Generator, layout: CellLayout, clutter: int) -> 
         if any(np.linalg.norm(xy - b.world_T_box[:2, 3]) < radius + np.linalg.norm(b.size_m) / 2 for b in boxes):
             continue
         world_T_box = np.eye(4)
-        world_T_box[:3, :3], world_T_box[:3, 3] = world_R_box, (xy[0], xy[1], size[up] / 2)
+        world_T_box[:3, :3] = world_R_box
+        world_T_box[:3, 3] = (xy[0], xy[1], layout.table_top_z_m + size[up] / 2)
         boxes.append(SceneBox(len(boxes), world_T_box, size))
         if len(boxes) == clutter + 1:
             break
@@ -55,11 +78,10 @@ def random_scene(rng: np.random.Generator, layout: CellLayout, clutter: int) -> 
 
 
 def random_task(rng: np.random.Generator, planner: MotionPlanner, boxes: list[SceneBox]):
-    """A packing state, side and slot for the target, or None when its pick or place has no IK."""
+    """A top-face packing state, side and slot for the target, or None when its pick or place has no IK."""
     target, layout = boxes[0], planner.layout
-    state, side = int(rng.integers(6)), int(rng.choice([-1, 1]))
-    if target.world_T_box[2, container_axes(state)[2]] * side < -0.5:
-        side = -side  # that face lies on the table: grasp the opposite one
+    axis, side = _upward_face(target.world_T_box)
+    state = 2 * axis + int(rng.integers(2))
     grasp = plan_grasp(target.world_T_box, target.size_m, state, side, planner.config.grasp)
     if isinstance(grasp, GraspFailure):
         return None
@@ -76,8 +98,8 @@ def random_task(rng: np.random.Generator, planner: MotionPlanner, boxes: list[Sc
     return state, side, min_corner, extent
 
 
-def run(picks: int, seed: int, clutter: int = 3) -> dict:
-    """Plan ``picks`` random reachable pick-and-places; return the summary and failure counts."""
+def run_planning(picks: int, seed: int, clutter: int = 3) -> dict:
+    """Plan ``picks`` random reachable pick-and-places from home; the summary and failure counts."""
     rng = np.random.default_rng(seed)
     planner = MotionPlanner()
     q_home = np.array(planner.layout.home_q)
@@ -96,16 +118,216 @@ def run(picks: int, seed: int, clutter: int = 3) -> dict:
             failures[_reason_kind(result.reason)] += 1
         else:
             cycle_s.append(result.duration_s)
-    summary = {
-        "picks": picks,
-        "pairs_drawn": drawn,
-        "success_rate": len(cycle_s) / picks,
-        "plan_ms_median": float(np.median(plan_ms)),
-        "plan_ms_p90": float(np.percentile(plan_ms, 90)),
-        "cycle_s_median": float(np.median(cycle_s)) if cycle_s else None,
-        "collisions": sum(n for reason, n in failures.items() if reason.startswith("collision")),
-    }
+    summary = {"mode": "planning only", "picks": picks, "pairs_drawn": drawn,
+               "success_rate": len(cycle_s) / picks, **_timing(plan_ms, cycle_s),
+               "collisions": sum(n for reason, n in failures.items() if reason.startswith("collision"))}
     return {"summary": summary, "failures": dict(failures.most_common())}
+
+
+# ---- executed in the simulator ---------------------------------------------------------------------------
+class ContainerMap:
+    """Height map of the container in grid units, from the boxes resting in it, for a DBL placement."""
+
+    def __init__(self, layout: CellLayout):
+        self.layout = layout
+        self.cells = np.round(np.asarray(layout.container_size_m) / UNIT_M).astype(int)  # (x, y, z) units
+
+    def heights(self, boxes: list[SceneBox]) -> np.ndarray:
+        """``(X, Y)`` top height (m above the inner floor) of every cell, from the world bounding boxes of
+        ``boxes`` (those in the container), each grown by ``GAP_UNITS`` cells around."""
+        heights = np.zeros(self.cells[:2])
+        origin = np.asarray(self.layout.container_min_corner)
+        for box in boxes:
+            half = np.abs(box.world_T_box[:3, :3]) @ (np.asarray(box.size_m) / 2)
+            lo = np.floor((box.world_T_box[:3, 3] - half - origin) / UNIT_M).astype(int)[:2] - GAP_UNITS
+            hi = np.ceil((box.world_T_box[:3, 3] + half - origin) / UNIT_M).astype(int)[:2] + GAP_UNITS
+            lo, hi = np.maximum(lo, 0), np.minimum(hi, self.cells[:2])
+            region = heights[lo[0]:hi[0], lo[1]:hi[1]]
+            np.maximum(region, box.world_T_box[2, 3] + half[2] - origin[2], out=region)
+        return heights
+
+    def dbl_slot(self, heights: np.ndarray, footprint_units: np.ndarray, height_m: float):
+        """Deepest-bottom-left slot min corner ``(x, y, z)`` in metres (container frame) of a box with a
+        ``footprint_units`` (2,) footprint: the lowest resting height, then the smallest x, then y; None
+        where it fits nowhere below the rim."""
+        fx, fy = int(footprint_units[0]) + 2 * GAP_UNITS, int(footprint_units[1]) + 2 * GAP_UNITS
+        X, Y = heights.shape
+        if fx > X or fy > Y:
+            return None
+        windows = np.lib.stride_tricks.sliding_window_view(heights, (fx, fy)).max(axis=(2, 3))
+        z = float(windows.min())
+        if z + height_m > self.layout.container_size_m[2]:
+            return None
+        x, y = np.argwhere(windows <= z + 1e-9)[0]
+        return np.array([(x + GAP_UNITS) * UNIT_M, (y + GAP_UNITS) * UNIT_M, z])
+
+
+def _upward_face(world_T_box: np.ndarray) -> tuple[int, int]:
+    """Local axis nearest world z and the side (+-1) of the face on it that looks up."""
+    axis = int(np.argmax(np.abs(world_T_box[2, :3])))
+    return axis, int(np.sign(world_T_box[2, axis]))
+
+
+def _pick_task(rng, planner: MotionPlanner, cell, container_map: ContainerMap, skipped: set):
+    """A random pickable box and its DBL slot: ``(box id, state, side, min_corner_m, extent_m)`` or None."""
+    scene, config = cell.scene, cell.config
+    packed = set(scene.container_contents()[0])
+    truth = [SceneBox(b.box_id, b.world_T_box, b.size_m) for b in scene.boxes()]
+    heights = container_map.heights([truth[i] for i in packed])
+    candidates = []
+    for box in truth:
+        radial = float(np.hypot(*box.world_T_box[:2, 3]))
+        axis, side = _upward_face(box.world_T_box)
+        if (box.id in packed or box.id in skipped or abs(box.world_T_box[2, axis]) < MAX_TILT_COS
+                or not config.robot.min_reach_m <= radial <= config.robot.max_reach_m
+                or box.world_T_box[2, 3] < config.table.top_z_m or not scene.top_is_free(box.id)):
+            continue
+        candidates.append((box, axis, side))
+    for k in rng.permutation(len(candidates)):
+        box, axis, side = candidates[k]
+        best = None
+        for turn in rng.permutation(2):
+            state = 2 * axis + int(turn)
+            u, v, a = container_axes(state)
+            size = np.asarray(box.size_m) + planner.config.grasp.size_margin_m
+            extent = size[[u, v, a]]
+            slot = container_map.dbl_slot(heights, np.ceil(extent[:2] / UNIT_M), float(extent[2]))
+            if slot is not None and (best is None or slot[2] < best[1][2]):
+                best = (state, slot, extent)
+        if best is not None:
+            state, slot, extent = best
+            return box.id, truth, state, side, slot, extent
+        skipped.add(box.id)
+    return None
+
+
+def pick_and_place(cell, planner: MotionPlanner, boxes: list[SceneBox], box_id: int, state: int, side: int,
+                   min_corner_m, extent_m):
+    """Plan from where the simulated arm stands and, only when that succeeds, execute and settle.
+
+    Returns ``(plan or PlanFailure, planning ms, collisions, held)``; after a failure nothing has moved:
+    the arm was never commanded and no physics was stepped.
+    """
+    t0 = time.perf_counter()
+    plan = planner.plan_pick_place(boxes, box_id, state, side, min_corner_m, extent_m, cell.robot.q())
+    plan_ms = (time.perf_counter() - t0) * 1e3
+    if isinstance(plan, PlanFailure):
+        return plan, plan_ms, [], False
+    if not 0 <= box_id < len(cell.scene.box_bodies):
+        return PlanFailure(f"box {box_id} is not in the simulated scene"), plan_ms, [], False
+    hit, held = _execute(cell, plan, cell.scene.box_bodies[box_id])
+    cell.scene.settle()
+    return plan, plan_ms, hit, held
+
+
+def _execute(cell, plan: PickPlacePlan, target_body: int) -> tuple[list, bool]:
+    """Run the plan on the simulated arm, vacuum on at the grasp dwell and off at the release dwell.
+
+    Returns the collisions reported and whether the suction held the target box.
+    """
+    from tapnet_sim.robot import JointTrajectory  # the simulator only where the bench drives it
+
+    traj = plan.sample(SAMPLE_HZ)
+    names = [seg.name for seg in plan.segments]
+    ends = np.cumsum([seg.duration_s for seg in plan.segments])
+    t_grasp, t_release = ends[names.index("grasp")], ends[names.index("release")] - plan.segments[
+        names.index("release")].duration_s
+    collisions, held_target = [], False
+    for t0, t1, phase in ((0.0, t_grasp, "to grasp"), (t_grasp, t_release, "holding"),
+                          (t_release, ends[-1], "after release")):
+        keep = (traj.t_s >= t0 - 1e-9) & (traj.t_s <= t1 + 1e-9)
+        part = JointTrajectory(traj.t_s[keep] - traj.t_s[keep][0], traj.q[keep])
+        if phase == "to grasp":
+            report = cell.robot.execute(part, intended_body=target_body)
+            held_target = cell.suction.activate() is not None and cell.suction.held_body == target_body
+        elif phase == "holding":
+            report = cell.robot.execute(part, held_body=cell.suction.held_body)
+            cell.suction.deactivate()
+        else:
+            report = cell.robot.execute(part, intended_body=target_body)
+        collisions += [f"{c.what} with {c.other} ({phase})" for c in report.collisions]
+    return collisions, held_target
+
+
+def run_sim(picks: int, seed: int) -> dict:
+    """Plan and execute ``picks`` pick-and-places in simulated scenes; the summary and failure counts."""
+    from tapnet_sim.cell import Cell
+    from tapnet_sim.cli import generate_sizes
+    from tapnet_sim.config import SimConfig
+    from tapnet_sim.workspace import motion_layout_params
+
+    config = SimConfig()
+    layout = CellLayout(**motion_layout_params(config))
+    planner = MotionPlanner(layout, PlannerConfig.for_tool(config.robot.cup_length_m))
+    container_map = ContainerMap(layout)
+    rng = np.random.default_rng(seed)
+    plan_ms, cycle_s, errors_mm, errors_deg, failures = [], [], [], [], Counter()
+    attempts, successes, collisions, scenes = 0, 0, 0, 0
+    while attempts < picks:
+        scenes += 1
+        with Cell(config, prefer_egl=False) as cell:
+            cell.scene.add_boxes_stacked(generate_sizes("rand", SCENE_BOXES, rng), rng)
+            skipped: set = set()
+            while attempts < picks:
+                task = _pick_task(rng, planner, cell, container_map, skipped)
+                if task is None:
+                    break
+                box_id, truth, state, side, min_corner, extent = task
+                attempts += 1
+                plan, ms, hit, held = pick_and_place(cell, planner, truth, box_id, state, side, min_corner, extent)
+                plan_ms.append(ms)
+                if isinstance(plan, PlanFailure):
+                    failures["plan: " + _reason_kind(plan.reason)] += 1
+                    skipped.add(box_id)
+                    continue
+                cycle_s.append(plan.duration_s)
+                collisions += len(hit)
+                failures.update(f"execution: collision of {h}" for h in hit)
+                if not held:
+                    failures["execution: suction did not hold the box"] += 1
+                error_mm, error_deg = placement_error(cell.scene.world_T_box(box_id), plan, planner)
+                errors_mm.append(error_mm)
+                errors_deg.append(error_deg)
+                if hit or not held or error_mm > TOLERANCE_MM or error_deg > TOLERANCE_DEG:
+                    failures["execution: placed beyond tolerance"] += int(held and not hit)
+                    skipped.add(box_id)
+                else:
+                    successes += 1
+    summary = {"mode": "executed in simulation", "picks": attempts, "scenes": scenes,
+               "success_rate": successes / max(attempts, 1),
+               "plan_success_rate": len(cycle_s) / max(attempts, 1),
+               "placement_err_mm_p95": _percentile(errors_mm, 95), "placement_err_mm_max": _max(errors_mm),
+               "placement_err_deg_p95": _percentile(errors_deg, 95), "placement_err_deg_max": _max(errors_deg),
+               **_timing(plan_ms, cycle_s), "collisions": collisions}
+    return {"summary": summary, "failures": dict(failures.most_common())}
+
+
+def placement_error(world_T_box: np.ndarray, plan: PickPlacePlan, planner: MotionPlanner) -> tuple[float, float]:
+    """Distance (mm) and angle (deg) of the box's resting pose from the planned one.
+
+    The plan releases the box above its support (half the size margin and the release clearance); the
+    planned resting pose is the planned release pose lowered by that drop.
+    """
+    grasp_config = planner.config.grasp
+    planned = plan.world_T_box_placed.copy()
+    planned[2, 3] -= grasp_config.size_margin_m / 2 + grasp_config.release_clearance_m
+    distance_mm = 1e3 * float(np.linalg.norm(world_T_box[:3, 3] - planned[:3, 3]))
+    relative = planned[:3, :3].T @ world_T_box[:3, :3]
+    angle_deg = float(np.degrees(np.arccos(np.clip((np.trace(relative) - 1) / 2, -1.0, 1.0))))
+    return distance_mm, angle_deg
+
+
+def _timing(plan_ms: list, cycle_s: list) -> dict:
+    return {"plan_ms_median": _percentile(plan_ms, 50), "plan_ms_p90": _percentile(plan_ms, 90),
+            "cycle_s_median": _percentile(cycle_s, 50)}
+
+
+def _percentile(values: list, q: float) -> float | None:
+    return float(np.percentile(values, q)) if values else None
+
+
+def _max(values: list) -> float | None:
+    return float(np.max(values)) if values else None
 
 
 def _reason_kind(reason: str) -> str:
@@ -114,14 +336,15 @@ def _reason_kind(reason: str) -> str:
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Command-line entry point: ``--picks K --seed S --out FILE``."""
+    """Command-line entry point: ``--picks K --seed S --out FILE [--no-sim]``."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--picks", type=int, default=100, help="pick-and-place pairs to plan")
+    parser.add_argument("--picks", type=int, default=200, help="pick-and-place attempts")
     parser.add_argument("--seed", type=int, default=0, help="random seed of the scenes")
-    parser.add_argument("--clutter", type=int, default=3, help="other boxes on the table")
+    parser.add_argument("--no-sim", action="store_true", help="plan only, over random uncluttered scenes")
+    parser.add_argument("--clutter", type=int, default=3, help="--no-sim: other boxes on the source area")
     parser.add_argument("--out", type=Path, required=True, help="JSON file to write")
     args = parser.parse_args(argv)
-    report = run(args.picks, args.seed, args.clutter)
+    report = run_planning(args.picks, args.seed, args.clutter) if args.no_sim else run_sim(args.picks, args.seed)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(report, indent=2))
     print(json.dumps(report["summary"]))

@@ -1,11 +1,12 @@
-"""The packing cell's fixed geometry: robot base, source table and target container.
+"""The packing cell's fixed geometry: robot base, table, source area, target container.
 
-World frame: origin at the robot's ``base_link`` (its mounting plate), z up, x pointing from the robot
-to the source table, metres. The robot stands on a pedestal whose top is level with the table top at
-z = 0. The source table lies in front of the robot (+x); the container stands beside it (+y), on the
-same level, open at the top; its frame has its origin at the inner floor's minimum corner and its axes
-along the world's, which is the frame the packing core's placements are given in. Everything lies inside
-the UR5e's 0.85 m reach with the tool pointing down.
+World frame: the simulator's (``tapnet_sim.config``): origin on the floor, z up, metres. The robot's
+``base_link`` is at ``world_T_base`` on a pedestal that stands on the table; the source area, with its low
+walls, lies on the table on one side of the robot (-y), the open-top container on the other (+y). The
+container frame has its origin at the inner floor's minimum corner and the world's axes: the frame the
+packing core's placements are given in. The defaults are the simulator's default cell; another cell is
+``CellLayout(**tapnet_sim.workspace.motion_layout_params(config))``, plain numbers, so that neither
+package imports the other.
 """
 from __future__ import annotations
 
@@ -15,6 +16,9 @@ import numpy as np
 
 from .collision import Obstacle
 
+PEDESTAL_GAP_M = 0.01
+"""The pedestal obstacle stops this far below the robot base, which stands on it without colliding."""
+
 
 def translation(x: float, y: float, z: float) -> np.ndarray:
     """A 4x4 pose with identity rotation at ``(x, y, z)``."""
@@ -23,31 +27,45 @@ def translation(x: float, y: float, z: float) -> np.ndarray:
     return T
 
 
+def _box(name: str, lo, hi) -> Obstacle:
+    """An axis-aligned obstacle between the corners ``lo`` and ``hi`` (3,), world frame."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    return Obstacle(name, translation(*(lo + hi) / 2.0), hi - lo)
+
+
 @dataclass(frozen=True)
 class CellLayout:
-    """Where the robot, table and container are, in the world frame (metres)."""
+    """Where the robot, table, source area and container are, in the world frame (metres)."""
 
-    base_xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    """Position of the robot's base_link in the world; its axes are the world's."""
-    table_min_xy: tuple[float, float] = (0.30, -0.45)
-    """Minimum corner of the source table top (x, y)."""
-    table_max_xy: tuple[float, float] = (0.75, 0.10)
-    """Maximum corner of the source table top (x, y)."""
+    world_T_base: tuple[tuple[float, ...], ...] = ((1.0, 0.0, 0.0, 0.0), (0.0, 1.0, 0.0, 0.0),
+                                                   (0.0, 0.0, 1.0, 1.05), (0.0, 0.0, 0.0, 1.0))
+    """Pose of the robot's base_link, 4x4 rows: on a 0.3 m pedestal on the 0.75 m table by default."""
+    table_top_z_m: float = 0.75
+    """Height of the table top."""
+    table_min_xy: tuple[float, float] = (-0.8, -1.1)
+    """Minimum corner of the table top (x, y)."""
+    table_max_xy: tuple[float, float] = (0.8, 1.1)
+    """Maximum corner of the table top (x, y)."""
     slab_thickness_m: float = 0.04
-    """Thickness of the table and of the container's floor, both modelled as slabs below z = 0."""
-    container_min_corner: tuple[float, float, float] = (0.08, 0.34, 0.0)
+    """Thickness of the slab that stands for the table, below its top."""
+    pedestal_side_m: float = 0.18
+    """Side of the square pedestal under the robot base, centred below it."""
+    source_min_xy: tuple[float, float] = (-0.28, -0.75)
+    """Minimum corner of the source area on the table (x, y)."""
+    source_max_xy: tuple[float, float] = (0.28, -0.19)
+    """Maximum corner of the source area (x, y)."""
+    source_wall_height_m: float = 0.12
+    """Height of the low walls just outside the source area, above the table; 0 for none."""
+    source_wall_m: float = 0.01
+    """Thickness of those walls."""
+    container_min_corner: tuple[float, float, float] = (-0.2, 0.32, 0.76)
     """The container frame's origin: its inner floor's minimum corner, world frame."""
-    container_size_m: tuple[float, float, float] = (0.36, 0.30, 0.20)
+    container_size_m: tuple[float, float, float] = (0.4, 0.4, 0.4)
     """Inner length (x), width (y) and wall height (z) of the container."""
     wall_thickness_m: float = 0.01
-    """Thickness of the container walls."""
-    home_q: tuple[float, ...] = (-0.2, -1.9, 1.9, -1.571, -1.571, 0.0)
-    """Rest configuration between picks, radians: elbow up, cup pointing down between table and container."""
-
-    @property
-    def world_T_base(self) -> np.ndarray:
-        """Pose of the robot's base_link, 4x4."""
-        return translation(*self.base_xyz)
+    """Thickness of the container walls and floor plate."""
+    home_q: tuple[float, ...] = (3.1416, -1.5708, 1.5708, -1.5708, -1.5708, 0.0)
+    """Rest configuration, radians: the simulator's start, arm over the back of the table."""
 
     @property
     def world_T_container(self) -> np.ndarray:
@@ -60,20 +78,26 @@ class CellLayout:
         return self.container_min_corner[2] + self.container_size_m[2]
 
     def obstacles(self) -> list[Obstacle]:
-        """The table, container floor and the container's four walls as oriented boxes."""
-        t, w = self.slab_thickness_m, self.wall_thickness_m
-        (x0, y0), (x1, y1) = self.table_min_xy, self.table_max_xy
-        cx, cy, cz = self.container_min_corner
-        lx, ly, lz = self.container_size_m
-        table = Obstacle("table", translation((x0 + x1) / 2, (y0 + y1) / 2, -t / 2), np.array([x1 - x0, y1 - y0, t]))
-        floor = Obstacle("container floor", translation(cx + lx / 2, cy + ly / 2, cz - t / 2),
-                         np.array([lx + 2 * w, ly + 2 * w, t]))
-        walls = [
-            Obstacle("container wall -x", translation(cx - w / 2, cy + ly / 2, cz + lz / 2), np.array([w, ly, lz])),
-            Obstacle("container wall +x", translation(cx + lx + w / 2, cy + ly / 2, cz + lz / 2), np.array([w, ly, lz])),
-            Obstacle("container wall -y", translation(cx + lx / 2, cy - w / 2, cz + lz / 2),
-                     np.array([lx + 2 * w, w, lz])),
-            Obstacle("container wall +y", translation(cx + lx / 2, cy + ly + w / 2, cz + lz / 2),
-                     np.array([lx + 2 * w, w, lz])),
-        ]
-        return [table, floor, *walls]
+        """Table, pedestal, source walls, container floor and walls as oriented boxes."""
+        z0, t, w = self.table_top_z_m, self.slab_thickness_m, self.wall_thickness_m
+        (tx0, ty0), (tx1, ty1) = self.table_min_xy, self.table_max_xy
+        base = np.asarray(self.world_T_base, dtype=float)[:3, 3]
+        half = self.pedestal_side_m / 2.0
+        out = [_box("table", (tx0, ty0, z0 - t), (tx1, ty1, z0)),
+               _box("pedestal", (base[0] - half, base[1] - half, z0), (base[0] + half, base[1] + half,
+                                                                       base[2] - PEDESTAL_GAP_M))]
+        if self.source_wall_height_m > 0:
+            (x0, y0), (x1, y1), sw, top = self.source_min_xy, self.source_max_xy, self.source_wall_m, \
+                z0 + self.source_wall_height_m
+            out += [_box("source wall -x", (x0 - sw, y0 - sw, z0), (x0, y1 + sw, top)),
+                    _box("source wall +x", (x1, y0 - sw, z0), (x1 + sw, y1 + sw, top)),
+                    _box("source wall -y", (x0, y0 - sw, z0), (x1, y0, top)),
+                    _box("source wall +y", (x0, y1, z0), (x1, y1 + sw, top))]
+        (cx, cy, cz), (lx, ly, lz) = self.container_min_corner, self.container_size_m
+        top = cz + lz
+        out += [_box("container floor", (cx - w, cy - w, cz - w), (cx + lx + w, cy + ly + w, cz)),
+                _box("container wall -x", (cx - w, cy - w, cz), (cx, cy + ly + w, top)),
+                _box("container wall +x", (cx + lx, cy - w, cz), (cx + lx + w, cy + ly + w, top)),
+                _box("container wall -y", (cx, cy - w, cz), (cx + lx, cy, top)),
+                _box("container wall +y", (cx, cy + ly, cz), (cx + lx, cy + ly + w, top))]
+        return out

@@ -40,7 +40,7 @@ _HELD_PAIRS = ("base_link_inertia_0", "shoulder_link_0", "upper_arm_link_0", "fo
 class CollisionConfig:
     """Tool geometry and check resolution."""
 
-    tool_radius_m: float = 0.03
+    tool_radius_m: float = 0.025
     """Radius of the cylinder that stands for the suction tool body, metres."""
     tool_clearance_m: float = 0.015
     """The tool cylinder stops this far short of the TCP: the compliant cup itself may touch, metres."""
@@ -100,6 +100,8 @@ class CollisionChecker:
             centres.append(np.array(shape.aabb_center))
             radii.append(shape.aabb_radius)
         self.local_centres, self.radii = np.array(centres), np.array(radii)
+        self.fixed_parts = np.flatnonzero(self._part_joint == 0)
+        """Parts on the base, which never move: the pedestal they stand on is no collision of theirs."""
         self.self_pairs = np.array([(self.names.index(a), self.names.index(b)) for a, b in _SELF_PAIRS])
         self.held_partners = np.array([self.names.index(n) for n in _HELD_PAIRS])
         self._request = coal.DistanceRequest()
@@ -149,6 +151,7 @@ class CollisionChecker:
         step_m = np.abs(dq).sum() * REACH_M / (n - 1)  # bound on any point's motion between samples
         boxes = [(coal.Box(*ob.size_m), _transform(ob.world_T_box)) for ob in obstacles]
         near_obstacle = _spheres_reach_boxes(centres, radii, obstacles)  # (n, parts, obstacles)
+        near_obstacle[:, self.fixed_parts] = False
         if held is not None and ignore_contacts_at is not None:
             k = 0 if ignore_contacts_at == 0 else n - 1
             held_tf = _transform(poses[k, -1])

@@ -49,6 +49,8 @@ class Cell:
         """Human-readable name of a pybullet body, for collision reports and errors."""
         scene = self.scene
         names = {scene.floor: "floor", scene.table: "table", scene.pedestal: "pedestal"}
+        if scene.source_walls is not None:
+            names[scene.source_walls] = "source walls"
         names.update({c.body: f"container {i}" for i, c in enumerate(scene.containers)})
         if body in names:
             return names[body]

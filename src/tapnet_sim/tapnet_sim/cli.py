@@ -1,9 +1,10 @@
 """`tapnet-sim`: command line of the simulated cell.
 
-    tapnet-sim scene --seed S --boxes N --out DIR [--generator rand] [--look color|cardboard] [--noise]
+    tapnet-sim scene --seed S --boxes N --out DIR [--generator rand] [--look color|cardboard] [--noise] [--layout]
 
 drops N boxes from the benchmark generator (`tapnet_policy.generators.generate(kind, n, rng)`) casually
-over the source area, lets them settle and writes DIR/source/, DIR/container/, DIR/ground_truth.json and
+over the source area (or, with --layout, stacks them axis-aligned where the benchmark's
+`tapnet_policy.generators.source_layout` puts them), lets them settle and writes DIR/source/, DIR/container/, DIR/ground_truth.json and
 DIR/overview.png (see `export.py` for the formats).
 """
 import argparse
@@ -24,6 +25,12 @@ def generate_sizes(kind: str, n: int, rng: np.random.Generator) -> np.ndarray:
     return np.asarray(generators.generate(kind, n, rng), dtype=np.int64).reshape(n, 3)
 
 
+def layout_corners(sizes_units: np.ndarray) -> np.ndarray:
+    """(n, 3) int min corners in the source grid frame from the benchmark's source layout (imported when used)."""
+    generators = importlib.import_module("tapnet_policy.generators")
+    return np.asarray(generators.source_layout(sizes_units), dtype=np.int64).reshape(-1, 3)
+
+
 def parse_args(argv) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="tapnet-sim", description=__doc__.split("\n\n")[0])
     commands = parser.add_subparsers(dest="command", required=True)
@@ -34,6 +41,8 @@ def parse_args(argv) -> argparse.Namespace:
     scene.add_argument("--generator", default="rand", help="benchmark box generator (fix, rand, ppsg)")
     scene.add_argument("--look", choices=("color", "cardboard"), default="color", help="box appearance")
     scene.add_argument("--noise", action="store_true", help="add the default depth noise model")
+    scene.add_argument("--layout", action="store_true",
+                       help="stack the boxes axis-aligned in the benchmark's source layout instead of dropping them")
     return parser.parse_args(argv)
 
 
@@ -44,7 +53,8 @@ def main(argv=None) -> int:
     rng = np.random.default_rng(args.seed)
     sizes = generate_sizes(args.generator, args.boxes, rng)
     with Cell(config) as cell:
-        settle = cell.scene.add_boxes_stacked(sizes, rng)
+        settle = (cell.scene.add_boxes_layout(sizes, layout_corners(sizes)) if args.layout
+                  else cell.scene.add_boxes_stacked(sizes, rng))
         truth = write_scene_folder(args.out, cell, rng)
         print(f"{len(truth['boxes'])} boxes, settled={settle.settled} after {settle.sim_time_s:.2f} s simulated, "
               f"renderer={cell.renderer.name}, wrote {args.out}")

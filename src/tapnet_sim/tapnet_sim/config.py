@@ -27,17 +27,23 @@ class TableConfig:
 class AreaConfig:
     """The source area: the rectangle on the table where boxes are dropped or laid out."""
 
-    centre_xy_m: tuple[float, float] = (0.0, -0.45)
+    centre_xy_m: tuple[float, float] = (0.0, -0.47)
     """Centre of the rectangle in world x, y (m)."""
-    size_xy_m: tuple[float, float] = (0.5, 0.4)
-    """Extent along world x and y (m); no box's longest edge may exceed the shorter side."""
+    size_xy_m: tuple[float, float] = (0.56, 0.56)
+    """Extent along world x and y (m): the benchmark's 140 x 140 units; no box's longest edge may exceed the
+    shorter side."""
+    wall_height_m: float = 0.12
+    """Height above the table top of the low walls around the area (m), so that dropped boxes that tumble
+    stay in it; 0 for no walls."""
+    wall_m: float = 0.01
+    """Thickness of those walls (m); they stand just outside the area."""
 
 
 @dataclass(frozen=True)
 class ContainerConfig:
     """One open-top target container standing on the table, axis-aligned with the world."""
 
-    centre_xy_m: tuple[float, float] = (0.0, 0.45)
+    centre_xy_m: tuple[float, float] = (0.0, 0.52)
     """Centre of the container's inner floor in world x, y (m)."""
     inner_size_units: tuple[int, int, int] = (100, 100, 100)
     """Inner length, width and wall height in grid units (the benchmark's 100 x 100 x 100)."""
@@ -129,13 +135,15 @@ class RobotConfig:
     home_q_rad: tuple[float, ...] = (3.1416, -1.5708, 1.5708, -1.5708, -1.5708, 0.0)
     """Joint positions at start, shoulder_pan ... wrist_3 (rad): arm over the back of the table, out of both
     cameras' views."""
-    min_reach_m: float = 0.20
+    min_reach_m: float = 0.18
     """Targets closer than this to the base axis, horizontally, are refused (m): the arm's inner dead zone."""
-    max_reach_m: float = 0.75
+    max_reach_m: float = 0.82
     """Targets farther than this from the base axis, horizontally, are refused (m): a top-down pick at table
-    height is still possible there with the cup fitted."""
-    cup_length_m: float = 0.05
-    """Length of the suction cup along tool0's z axis (m); its tip is the grasp point."""
+    height is still possible there with the cup fitted (UR5e nominal reach 0.85 m)."""
+    cup_length_m: float = 0.15
+    """Length of the suction tool (an extension with the cup at its end) along tool0's z axis (m); its tip is
+    the grasp point. Long enough that the wrist stays above the rim of the 0.4 m deep container while the
+    cup places a box on its floor."""
     cup_radius_m: float = 0.02
     """Radius of the suction cup (m)."""
     grip_distance_m: float = 0.003
@@ -156,9 +164,9 @@ class SimConfig:
     """Where source boxes are dropped or laid out."""
     containers: tuple[ContainerConfig, ...] = (ContainerConfig(),)
     """Target containers, one or more."""
-    source_camera: CameraConfig = CameraConfig(eye_m=(0.0, -0.45, 1.75), target_m=(0.0, -0.45, 0.75))
+    source_camera: CameraConfig = CameraConfig(eye_m=(0.0, -0.47, 1.75), target_m=(0.0, -0.47, 0.75))
     """RGBD camera over the source area, 1 m above the table."""
-    container_camera: CameraConfig = CameraConfig(eye_m=(0.0, 0.45, 1.75), target_m=(0.0, 0.45, 0.75))
+    container_camera: CameraConfig = CameraConfig(eye_m=(0.0, 0.52, 1.75), target_m=(0.0, 0.52, 0.75))
     """RGBD camera over the container(s), 1 m above the table."""
     overview_camera: CameraConfig = CameraConfig(
         eye_m=(1.7, 0.0, 1.9), target_m=(0.0, 0.0, 0.85), up_world=(0.0, 0.0, 1.0), fx=450.0, fy=450.0)

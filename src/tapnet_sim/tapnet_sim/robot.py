@@ -124,17 +124,19 @@ class Robot:
         times = np.asarray(trajectory.times_s, float)
         positions = np.asarray(trajectory.positions_rad, float)
         ticks = np.arange(0.0, times[-1] + 1e-9, 1.0 / physics.control_hz)
+        q_cmd = np.column_stack([np.interp(ticks, times, positions[:, j]) for j in range(6)])
+        qd_cmd = np.zeros_like(q_cmd)
+        if len(times) > 1:
+            segment = np.minimum(np.searchsorted(times, ticks, side="right") - 1, len(times) - 2)
+            slopes = np.diff(positions, axis=0) / np.diff(times)[:, None]
+            qd_cmd = np.where((ticks < times[-1])[:, None], slopes[segment], 0.0)
         collisions: dict[tuple[str, str], Collision] = {}
         max_error = 0.0
-        for t in ticks:
-            q_cmd = np.array([np.interp(t, times, positions[:, j]) for j in range(6)])
-            segment = min(np.searchsorted(times, t, side="right") - 1, len(times) - 2)
-            qd_cmd = (positions[segment + 1] - positions[segment]) / (times[segment + 1] - times[segment]) \
-                if len(times) > 1 and t < times[-1] else np.zeros(6)
-            self._command(q_cmd, qd_cmd)
+        for t, q_t, qd_t in zip(ticks, q_cmd, qd_cmd):
+            self._command(q_t, qd_t)
             for _ in range(substeps):
                 p.stepSimulation(physicsClientId=self.client)
-            max_error = max(max_error, float(np.abs(q_cmd - self.q()).max()))
+            max_error = max(max_error, float(np.abs(q_t - self.q()).max()))
             self._record_contacts(t, held_body, intended_body, collisions)
         return ExecutionReport(tuple(collisions.values()), self.q(), max_error)
 

@@ -18,6 +18,9 @@ from tapnet_sim.workspace import Workspace
 
 DROP_CLEARANCE_M = 0.01
 """Gap between a dropped box's bounding sphere and the highest surface under it (m)."""
+DROP_CANDIDATES = 6
+"""Random drop points drawn per box; it drops at the one over the lowest surface, as a person emptying boxes
+into a tray fills the low spots first, so the pile stays inside the area's walls."""
 DROP_WAIT_MAX_S = 0.6
 """Longest simulated wait for the pile to rest before the next drop (s)."""
 
@@ -63,8 +66,9 @@ class Scene(Workspace):
     def add_boxes_stacked(self, sizes_units, rng: np.random.Generator) -> SettleReport:
         """Drop boxes of (n, 3) int sizes with random orientations over the source area and let them settle.
 
-        One box at a time falls from just above the boxes already under its drop point, at a
-        uniform position inside the area (its bounding sphere kept over the area where it fits), with a
+        One box at a time falls from just above the boxes already under its drop point, at the lowest of
+        `DROP_CANDIDATES` uniform positions inside the area (its bounding sphere kept over the area where it
+        fits), with a
         uniform random orientation; the next box drops once the pile rests (or `DROP_WAIT_MAX_S` passed), so
         boxes land on the pile as it forms instead of falling far and rolling off the table.
         """
@@ -78,8 +82,10 @@ class Scene(Workspace):
         simulated = 0.0
         for size in sizes:
             radius = float(np.linalg.norm(self.config.scale.to_m(size))) / 2
-            xy = centre + rng.uniform(-1, 1, 2) * (half_area - np.minimum(radius, half_area))
-            z = self._surface_below(xy, radius) + radius + DROP_CLEARANCE_M
+            candidates = centre + rng.uniform(-1, 1, (DROP_CANDIDATES, 2)) * (half_area - np.minimum(radius, half_area))
+            surfaces = [self._surface_below(xy, radius) for xy in candidates]
+            xy = candidates[int(np.argmin(surfaces))]
+            z = min(surfaces) + radius + DROP_CLEARANCE_M
             self.spawn_box(size, matrix_from_pose((*xy, z), Rotation.random(random_state=rng).as_quat()))
             simulated += self.settle(DROP_WAIT_MAX_S).sim_time_s
         final = self.settle()
@@ -201,6 +207,24 @@ class Scene(Workspace):
         """Ground truth of every box, in id order."""
         return [BoxTruth(i, size.copy(), self.config.scale.to_m(size), self.world_T_box(i))
                 for i, size in enumerate(self.box_sizes_units)]
+
+    def top_is_free(self, box_id: int, inset: float = 0.6) -> bool:
+        """Whether nothing lies on box `box_id`'s upward face: vertical rays down onto the face's centre and
+        onto four points `inset` of the way to its corners all hit this box first."""
+        world_T_box = self.world_T_box(box_id)
+        half = self.config.scale.to_m(self.box_sizes_units[box_id]) / 2
+        up = int(np.argmax(np.abs(world_T_box[2, :3])))
+        u, v = (i for i in range(3) if i != up)
+        points = []
+        for su, sv in ((0, 0), (1, 1), (1, -1), (-1, 1), (-1, -1)):
+            local = np.zeros(3)
+            local[up] = np.sign(world_T_box[2, up]) * half[up]
+            local[u], local[v] = su * inset * half[u], sv * inset * half[v]
+            points.append(world_T_box[:3, :3] @ local + world_T_box[:3, 3])
+        ends = np.array(points) - [0.0, 0.0, 1e-3]
+        starts = ends + [0.0, 0.0, 2.0]
+        hits = p.rayTestBatch(starts.tolist(), ends.tolist(), physicsClientId=self.client)
+        return all(hit[0] == self.box_bodies[box_id] for hit in hits)
 
     def box_id_of_body(self, body: int) -> int:
         """Box id of pybullet body `body`, or -1 where it is not a box."""

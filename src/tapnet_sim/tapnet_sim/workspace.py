@@ -1,10 +1,11 @@
-"""The static part of the cell: floor, table, robot pedestal and the open-top containers.
+"""The static part of the cell: floor, table, robot pedestal, the source area's low walls and the containers.
 
 Each container is one static pybullet body (a floor plate and four walls), so the segmentation image names
 it with a single id. Its grid frame, `world_T_grid`, has its origin at the inner floor's min corner and the
 world's axes: a placement at integer grid position (x, y, z) units lands at world_T_grid @ scale.to_m(x, y, z).
 """
 from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
 import pybullet as p
@@ -49,12 +50,27 @@ class Workspace:
         pedestal_size = (robot.pedestal_side_m, robot.pedestal_side_m, robot.pedestal_height_m)
         self.pedestal = self._static_boxes(
             [((0.0, 0.0, table.top_z_m + robot.pedestal_height_m / 2), pedestal_size)], (0.3, 0.3, 0.3, 1))
+        self.source_walls = self._source_walls()
+        """pybullet body of the low walls around the source area, None when `AreaConfig.wall_height_m` is 0."""
         self.containers = tuple(self._container(i, c) for i, c in enumerate(config.containers))
 
     @property
     def world_T_robot_base(self) -> np.ndarray:
         """(4, 4) pose of the UR5e `base_link` (REP-103: x forward, z up) on top of the pedestal."""
         return translation((0.0, 0.0, self.config.table.top_z_m + self.config.robot.pedestal_height_m))
+
+    def _source_walls(self) -> Optional[int]:
+        """Four walls standing on the table just outside the source area's rectangle."""
+        area, z0 = self.config.source, self.config.table.top_z_m
+        if area.wall_height_m <= 0:
+            return None
+        (cx, cy), (lx, ly), wall, height = area.centre_xy_m, area.size_xy_m, area.wall_m, area.wall_height_m
+        z = z0 + height / 2
+        parts = [((cx - (lx + wall) / 2, cy, z), (wall, ly + 2 * wall, height)),
+                 ((cx + (lx + wall) / 2, cy, z), (wall, ly + 2 * wall, height)),
+                 ((cx, cy - (ly + wall) / 2, z), (lx, wall, height)),
+                 ((cx, cy + (ly + wall) / 2, z), (lx, wall, height))]
+        return self._static_boxes(parts, (0.55, 0.5, 0.42, 1))
 
     def _container(self, index: int, container: ContainerConfig) -> Container:
         inner = self.config.scale.to_m(container.inner_size_units)
@@ -90,6 +106,42 @@ class Workspace:
         body = p.createMultiBody(0, collision, visual, basePosition=origin, physicsClientId=self.client)
         p.changeDynamics(body, -1, lateralFriction=self.config.physics.friction, physicsClientId=self.client)
         return body
+
+
+def motion_layout_params(config: SimConfig) -> dict:
+    """The cell of `config` as keyword arguments of the motion planner's `CellLayout`: plain numbers only.
+
+    World frame and metres are the simulator's; the container is `config.containers[0]`. Keeping this here
+    (the simulator knows its cell) lets the planner describe the same cell without importing the simulator.
+    """
+    table, area, robot = config.table, config.source, config.robot
+    container = config.containers[0]
+    inner = config.scale.to_m(container.inner_size_units)
+    base_z = table.top_z_m + robot.pedestal_height_m
+    half_table, half_area = np.asarray(table.size_xy_m) / 2, np.asarray(area.size_xy_m) / 2
+    params = {
+        "world_T_base": tuple(tuple(float(v) for v in row) for row in translation((0.0, 0.0, base_z))),
+        "table_top_z_m": float(table.top_z_m),
+        "table_min_xy": tuple(float(v) for v in -half_table),
+        "table_max_xy": tuple(float(v) for v in half_table),
+        "pedestal_side_m": float(robot.pedestal_side_m),
+        "source_min_xy": tuple(float(v) for v in np.asarray(area.centre_xy_m) - half_area),
+        "source_max_xy": tuple(float(v) for v in np.asarray(area.centre_xy_m) + half_area),
+        "source_wall_height_m": float(area.wall_height_m),
+        "source_wall_m": float(area.wall_m),
+        "container_min_corner": (float(container.centre_xy_m[0] - inner[0] / 2),
+                                 float(container.centre_xy_m[1] - inner[1] / 2),
+                                 float(table.top_z_m + container.wall_m)),
+        "container_size_m": tuple(float(v) for v in inner),
+        "wall_thickness_m": float(container.wall_m),
+        "home_q": tuple(float(v) for v in robot.home_q_rad),
+    }
+    return {name: _rounded(value) for name, value in params.items()}
+
+
+def _rounded(value):
+    """Floats (nested in tuples) rounded to 1e-9: the sums above leave float noise in the last digit."""
+    return tuple(_rounded(v) for v in value) if isinstance(value, tuple) else round(value, 9)
 
 
 def check_reach(name: str, centre_xy_m, size_xy_m, config: SimConfig) -> None:

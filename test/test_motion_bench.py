@@ -1,0 +1,65 @@
+"""The planner in the simulated cell: one layout for both, nothing executed after a failed plan, the bench."""
+import json
+
+import numpy as np
+import pytest
+
+from tapnet_motion.bench import main as bench_main, pick_and_place
+from tapnet_motion.cell import CellLayout
+from tapnet_motion.planner import MotionPlanner, PlanFailure, PlannerConfig, SceneBox
+from tapnet_sim.cell import Cell
+from tapnet_sim.config import SimConfig
+from tapnet_sim.workspace import motion_layout_params
+
+SLOT_CORNER, SLOT_EXTENT = np.array([0.10, 0.08, 0.0]), np.array([0.164, 0.124, 0.084])
+
+
+def test_layout__sim_parameters_give_the_default_cell_layout():
+    assert CellLayout(**motion_layout_params(SimConfig())) == CellLayout()
+
+
+@pytest.fixture(scope="module")
+def cell_and_planner():
+    config = SimConfig()
+    with Cell(config, prefer_egl=False) as cell:
+        cell.scene.add_boxes_layout(np.array([[40, 30, 20]]), np.array([[50, 50, 0]]))
+        planner = MotionPlanner(CellLayout(**motion_layout_params(config)),
+                                PlannerConfig.for_tool(config.robot.cup_length_m))
+        yield cell, planner
+
+
+def truth(cell):
+    return [SceneBox(b.box_id, b.world_T_box, b.size_m) for b in cell.scene.boxes()]
+
+
+@pytest.mark.parametrize("case, reason", [("missing box", "box 7 not in scene"),
+                                          ("unreachable", "out of reach"),
+                                          ("start beyond joint limits", "outside the joint limits")])
+def test_pick_and_place__failed_plan_executes_nothing_and_the_arm_stays_put(cell_and_planner, case, reason):
+    cell, planner = cell_and_planner
+    boxes, box_id = truth(cell), 0
+    if case == "missing box":
+        box_id = 7
+    elif case == "unreachable":
+        far = boxes[0].world_T_box.copy()
+        far[:3, 3] = (0.0, -1.3, 0.77)
+        boxes = [SceneBox(0, far, boxes[0].size_m)]
+    else:
+        planner = MotionPlanner(planner.layout, planner.config)
+        cell.robot.reset(np.array([0.0, -1.57, 4.0, 0.0, 0.0, 0.0]))  # elbow past its +-180 degree limit
+    q_before, box_before = cell.robot.q(), cell.scene.world_T_box(0)
+    plan, _, collisions, held = pick_and_place(cell, planner, boxes, box_id, 4, 1, SLOT_CORNER, SLOT_EXTENT)
+    assert isinstance(plan, PlanFailure) and reason in plan.reason
+    assert collisions == [] and not held and not cell.suction.holding
+    np.testing.assert_array_equal(cell.robot.q(), q_before)
+    np.testing.assert_array_equal(cell.scene.world_T_box(0), box_before)
+    cell.robot.reset(np.array(cell.config.robot.home_q_rad))
+
+
+def test_bench_main__sim_mode_executes_and_writes_placement_figures(tmp_path):
+    out = tmp_path / "bench.json"
+    bench_main(["--picks", "2", "--seed", "0", "--out", str(out)])
+    summary = json.loads(out.read_text())["summary"]
+    assert summary["mode"] == "executed in simulation" and summary["picks"] == 2
+    assert set(summary) >= {"success_rate", "placement_err_mm_p95", "placement_err_deg_p95", "plan_ms_median",
+                            "cycle_s_median", "collisions"}

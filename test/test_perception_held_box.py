@@ -1,0 +1,25 @@
+"""Re-measuring a held box from a bottom-up view."""
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from tapnet_perception.held_box import measure_held_box
+from tapnet_perception.synthetic_rgbd import SyntheticBox, render
+
+K = np.array([[600, 0, 319.5], [0, 600, 239.5], [0, 0, 1.0]])
+
+
+def test_measure_held_box__bottom_up_view_gives_all_three_extents():
+    # Cup tip at 1.2 m gripping the top of a 0.24 x 0.16 x 0.11 box from above (grasp axis world -z).
+    world_T_tip = np.eye(4)
+    world_T_tip[:3, :3] = Rotation.from_euler("x", 180, degrees=True).as_matrix()
+    world_T_tip[:3, 3] = [0.0, 0.0, 1.2]
+    world_T_box = np.eye(4)
+    world_T_box[:3, :3] = Rotation.from_euler("z", 20, degrees=True).as_matrix()
+    world_T_box[:3, 3] = [0.01, -0.02, 1.2 - 0.055]
+    world_T_camera = np.eye(4)  # camera below looking up: OpenCV z forward = world +z
+    world_T_camera[:3, 3] = [0.0, 0.0, 0.4]
+    frame = render([SyntheticBox((0.24, 0.16, 0.11), world_T_box)], K, world_T_camera, support_z=-10.0)
+    measured = measure_held_box(frame, world_T_tip)
+    assert measured.status == "ok"
+    np.testing.assert_allclose(measured.size, [0.24, 0.16, 0.11], atol=0.002)
+    np.testing.assert_allclose(measured.world_T_box[:3, 3], world_T_box[:3, 3], atol=0.002)

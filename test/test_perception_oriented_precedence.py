@@ -1,0 +1,46 @@
+"""Precedence of oriented boxes: MB from top-view overlap, access blocks from gripper-access volumes."""
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from tapnet_perception.oriented_precedence import extract_oriented_precedence
+from tapnet_perception.precedence import Edge, accessible_axes, edges
+
+TABLE_Z = 0.75
+
+
+def pose(xyz, yaw_deg=0.0):
+    world_T_box = np.eye(4)
+    world_T_box[:3, :3] = Rotation.from_euler("z", yaw_deg, degrees=True).as_matrix()
+    world_T_box[:3, 3] = xyz
+    return world_T_box
+
+
+def test_oriented_precedence__rotated_box_on_top_gives_mb():
+    sizes = np.array([[0.2, 0.2, 0.1], [0.1, 0.1, 0.1]])
+    poses = np.array([pose((0, 0, TABLE_Z + 0.05), 10), pose((0.08, 0.0, TABLE_Z + 0.15), 45)])
+    prec = extract_oriented_precedence(sizes, poses, TABLE_Z)
+    assert prec.mb.tolist() == [[False, True], [False, False]]
+    assert prec.ab[0, 2, 1, 1] and prec.ab[1, 2, 0, 0]  # 1 covers 0's top; 0 is under 1's bottom
+    assert prec.ab[0, 2, 0, 0] and not prec.ab[1, 2, 0, 1]  # only 0 stands on the table
+    assert accessible_axes(prec, np.ones(2, bool)).tolist() == [[False] * 3, [True] * 3]  # 1's top is free
+
+
+def test_oriented_precedence__side_by_side_closer_than_clearance_blocks_facing_sides():
+    # Two 0.1 m cubes yawed 30 degrees, 0.02 m apart along their common local X axis (< 0.04 m clearance).
+    direction = Rotation.from_euler("z", 30, degrees=True).as_matrix()[:, 0]
+    centres = [np.array([0, 0, TABLE_Z + 0.05]), np.array([0, 0, TABLE_Z + 0.05]) + 0.12 * direction]
+    prec = extract_oriented_precedence(np.full((2, 3), 0.1), np.array([pose(c, 30) for c in centres]), TABLE_Z)
+    assert not prec.mb.any()
+    assert [e for e in edges(prec, np.ones(2, bool)) if e.kind != "ZAB"] == [Edge("XAB", 1, 0, 1), Edge("XAB", 0, 1, 0)]
+
+
+def test_oriented_precedence__side_by_side_farther_than_clearance_blocks_nothing():
+    centres = [(0, 0, TABLE_Z + 0.05), (0, 0.15, TABLE_Z + 0.05)]
+    prec = extract_oriented_precedence(np.full((2, 3), 0.1), np.array([pose(c) for c in centres]), TABLE_Z)
+    assert edges(prec, np.ones(2, bool)) == [Edge("ZAB", 0, 0, 0), Edge("ZAB", 1, 1, 0)]
+
+
+def test_oriented_precedence__touching_neighbour_along_y_blocks_yab_only():
+    centres = [(0, 0, TABLE_Z + 0.05), (0, 0.1, TABLE_Z + 0.05)]
+    prec = extract_oriented_precedence(np.full((2, 3), 0.1), np.array([pose(c) for c in centres]), TABLE_Z)
+    assert [e for e in edges(prec, np.ones(2, bool)) if e.kind != "ZAB"] == [Edge("YAB", 1, 0, 1), Edge("YAB", 0, 1, 0)]
