@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .face_rectangle import FaceRectangle
+from .grouping import component_roots
 from .plane_fit import Plane
 
 
@@ -65,23 +66,16 @@ class Cuboid:
 
 def group_faces(planes: list[Plane], pairs: np.ndarray, config: CuboidConfig) -> list[list[int]]:
     """Face indices grouped into boxes; ``pairs`` ``(m, 2)`` are the 0-based faces that touch in the image."""
-    parent = list(range(len(planes)))
-
-    def root(i):
-        while parent[i] != i:
-            parent[i] = parent[parent[i]]
-            i = parent[i]
-        return i
-
+    joined = []
     for a, b in pairs:
         pa, pb = planes[a], planes[b]
         perpendicular = abs(float(pa.normal @ pb.normal)) < config.perpendicular_cos
         convex = pa.distance(pb.centroid) < 0 and pb.distance(pa.centroid) < 0
         if perpendicular and convex:
-            parent[root(a)] = root(b)
+            joined.append((a, b))
     groups: dict[int, list[int]] = {}
-    for i in range(len(planes)):
-        groups.setdefault(root(i), []).append(i)
+    for i, root in enumerate(component_roots(len(planes), joined)):
+        groups.setdefault(int(root), []).append(i)
     return list(groups.values())
 
 

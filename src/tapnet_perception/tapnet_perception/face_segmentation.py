@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from .grouping import component_roots
 from .plane_fit import Plane, fit_plane
 
 
@@ -195,18 +196,8 @@ def _join(segments, planes, is_core, points, candidate, config) -> np.ndarray:
         if is_core[a] != is_core[b]:
             fragment, core = (a, b) if is_core[b] else (b, a)
             cores_of[fragment].append(core)
-    parent = np.arange(n)
-
-    def root(i):
-        while parent[i] != i:
-            parent[i] = parent[parent[i]]
-            i = parent[i]
-        return i
-
-    for a, b in coplanar:
-        if not is_core[a] and not is_core[b] and not cores_of[a] and not cores_of[b]:
-            parent[root(a)] = root(b)
-    face_of = np.array([root(i) for i in range(n)])
+    face_of = component_roots(n, [(a, b) for a, b in coplanar if not is_core[a] and not is_core[b]
+                                  and not cores_of[a] and not cores_of[b]])
     shared = np.zeros(n, bool)
     for fragment in range(n):
         if len(cores_of[fragment]) == 1:
