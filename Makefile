@@ -10,7 +10,7 @@ INTERFACES := $(wildcard msg/CMakeLists.txt msg/package.xml msg/*/*.msg msg/*/*.
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export PYTHONHASHSEED := 0
 
-.PHONY: setup test demo bench speed-bench clean
+.PHONY: setup test demo bench-demo soak speed-bench clean
 
 setup: $(STAMP)
 
@@ -30,8 +30,16 @@ test: setup
 	$(PY) -m pytest -q test
 
 demo: setup
+	$(VENV)/bin/tapnet-cell --episodes 1 --seed 0 --boxes 20 --target multi-last --perception rgbd \
+	  --motion teleport --out out/demo
+
+bench-demo: setup
 	$(VENV)/bin/tapnet-bench --generate rand --count 20 --boxes 20 --seed 0 --target single \
-	  --policy greedy-ems --out out/demo/results.json --render out/demo
+	  --policy greedy-ems --out out/bench-demo/results.json --render out/bench-demo
+
+soak: setup
+	$(VENV)/bin/tapnet-cell --soak 50 --boxes 6 --perception truth --motion teleport --no-bag-images \
+	  --out out/soak
 
 speed-bench: setup
 	$(VENV)/bin/tapnet-speed-bench --seed 0 --out out/speed.json

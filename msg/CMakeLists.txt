@@ -9,6 +9,8 @@ find_package(rosidl_default_generators REQUIRED)
 find_package(geometry_msgs REQUIRED)
 find_package(std_msgs REQUIRED)
 find_package(action_msgs REQUIRED)
+find_package(builtin_interfaces REQUIRED)
+find_package(trajectory_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/DetectedBox.msg"
@@ -17,9 +19,17 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/EMS.msg"
   "msg/ContainerState.msg"
   "msg/PickPlan.msg"
+  "msg/PlacedBox.msg"
+  "msg/CellState.msg"
+  "msg/GroundTruth.msg"
   "srv/GetNextPick.srv"
+  "srv/ResetScene.srv"
+  "srv/Capture.srv"
+  "srv/TeleportBox.srv"
+  "srv/SwapContainer.srv"
   "action/ExecutePickPlace.action"
-  DEPENDENCIES geometry_msgs std_msgs action_msgs
+  "action/ExecuteTrajectory.action"
+  DEPENDENCIES geometry_msgs std_msgs action_msgs builtin_interfaces trajectory_msgs
 )
 
 ament_export_dependencies(rosidl_default_runtime)

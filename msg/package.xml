@@ -13,6 +13,8 @@
   <depend>geometry_msgs</depend>
   <depend>std_msgs</depend>
   <depend>action_msgs</depend>
+  <depend>builtin_interfaces</depend>
+  <depend>trajectory_msgs</depend>
 
   <exec_depend>rosidl_default_runtime</exec_depend>
 

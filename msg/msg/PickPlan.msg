@@ -12,3 +12,8 @@ geometry_msgs/Pose place_pose # world_T_tool at release
 int32 container_index         # target container
 EMS ems                       # the empty maximal space the box is placed into (grid units)
 float32 score                 # policy score of this choice (higher is better)
+int32[3] slot_corner          # where the box comes to rest: min corner in the container grid frame (grid units)
+int32[3] slot_extent          # its extent along container x, y, z in that state (grid units)
+geometry_msgs/Vector3 box_size  # perceived extents of the box along its local axes (m)
+geometry_msgs/Pose box_pose   # perceived world_T_box at the pick
+geometry_msgs/Pose placed_box_pose  # planned world_T_box at rest in the container

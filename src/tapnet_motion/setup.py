@@ -19,5 +19,6 @@ setup(
     license="Apache-2.0",
     entry_points={"console_scripts": [
         "tapnet-motion-bench = tapnet_motion.bench:main",
+        "tapnet-motion-executor = tapnet_motion.nodes.executor_node:main",
     ]},
 )

@@ -20,5 +20,7 @@ setup(
     entry_points={"console_scripts": [
         "tapnet-perceive = tapnet_perception.perceive_cli:main",
         "tapnet-perception-bench = tapnet_perception.perception_bench:main",
+        "tapnet-source-perception = tapnet_perception.nodes.source_perception_node:main",
+        "tapnet-container-perception = tapnet_perception.nodes.container_perception_node:main",
     ]},
 )

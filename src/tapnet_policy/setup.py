@@ -22,5 +22,9 @@ setup(
         "tapnet-speed-bench = tapnet_policy.speed_bench:main",
         "tapnet-physics-check = tapnet_policy.physics_check:main",
         "tapnet-bench-table = tapnet_policy.bench_table:main",
+        "tapnet-cell = tapnet_policy.nodes.launch_cell:main",
+        "tapnet-policy-node = tapnet_policy.nodes.policy_node:main",
+        "tapnet-cell-orchestrator = tapnet_policy.nodes.orchestrator_node:main",
+        "tapnet-recorder = tapnet_policy.nodes.recorder_node:main",
     ]},
 )

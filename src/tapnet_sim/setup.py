@@ -20,5 +20,6 @@ setup(
     entry_points={"console_scripts": [
         "tapnet-sim = tapnet_sim.cli:main",
         "tapnet-sim-bench = tapnet_sim.bench:main",
+        "tapnet-sim-node = tapnet_sim.nodes.sim_node:main",
     ]},
 )

@@ -83,6 +83,8 @@ def _parse_args(argv):
     p.add_argument("--seed", type=int, default=0, help="seed of generation and of random policies")
     p.add_argument("--target", choices=[t.value for t in Target], default="single")
     p.add_argument("--policy", default="greedy-ems", help="NAME[:ARTIFACT]")
+    p.add_argument("--source-kind", choices=["rand", "fix", "ppsg"],
+                   help="source setting of --instances, for a policy chosen by setting (plain tapnet++)")
     p.add_argument("--container", type=int, nargs=3, metavar=("L", "W", "H"),
                    help="container size for generated instances (default 100 100 100)")
     p.add_argument("--no-constrained-ems", action="store_true", help="original EMS only (ablation)")
@@ -109,7 +111,8 @@ def main(argv=None) -> int:
     args = _parse_args(argv)
     try:
         instances, size, gripper = _instances(args)
-        policy = make_policy(args.policy, args.seed)
+        policy = make_policy(args.policy, args.seed, target=Target(args.target),
+                             source=args.generate or args.source_kind)
         config = EnvConfig(container_size=size, target=Target(args.target), gripper_width=gripper,
                            constrained_ems=not args.no_constrained_ems)
         if args.render:

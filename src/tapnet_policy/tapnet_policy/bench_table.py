@@ -29,8 +29,8 @@ def bench_table(policies: list[str], count: int, seed: int) -> tuple[str, list[d
         instances = make_instances(source, count, boxes, seed)
         for target in Target:
             for spec in policies:
-                doc = run_benchmark(instances, make_policy(spec, seed), EnvConfig(target=target),
-                                    progress=True)
+                policy = make_policy(spec, seed, target=target, source=source)
+                doc = run_benchmark(instances, policy, EnvConfig(target=target), progress=True)
                 rows.append({"source": source, "target": target.value, "policy": spec,
                              "boxes": boxes, "instances": count, "summary": doc["summary"]})
     lines = ["| source | target | policy | C | N_t | ΔN_t | ms / decision |",

@@ -1,0 +1,1 @@
+"""ROS 2 nodes of tapnet_motion: thin wrappers that convert messages to core types, call the core, convert back."""

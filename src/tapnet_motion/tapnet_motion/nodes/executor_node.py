@@ -1,0 +1,172 @@
+"""Motion executor node: the ``execute_pick_place`` action (tapnet_interfaces/ExecutePickPlace).
+
+``mode: plan`` plans the pick and place with ``MotionPlanner.plan_pick_place`` against the latest
+``source_scene`` from the arm's ``joint_states``, then runs it on the arm (``sim/execute_trajectory``) with the
+vacuum (``sim/suction``, std_srvs/SetBool) switched between the parts. ``mode: teleport`` asks the simulator
+to put the box at its planned resting pose (``sim/teleport_box``). Feedback names the phase; a cancel stops
+between trajectory pieces.
+"""
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import rclpy
+from rclpy.action import ActionClient, ActionServer, CancelResponse
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_srvs.srv import SetBool
+from tapnet_interfaces.action import ExecutePickPlace, ExecuteTrajectory
+from tapnet_interfaces.msg import SourceScene
+from tapnet_interfaces.srv import TeleportBox
+
+from ..cell import CellLayout
+from ..planner import MotionPlanner, PlanFailure, PlannerConfig, SceneBox
+from . import convert
+
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+CALL_TIMEOUT_S = 60.0
+
+
+class Canceled(Exception):
+    """The goal was canceled between two pieces of motion."""
+
+
+class ExecutorNode(Node):
+
+    def __init__(self):
+        super().__init__("motion_executor")
+        self.mode = self.declare_parameter("mode", "plan").value
+        self.metres_per_unit = self.declare_parameter("metres_per_unit", 0.004).value
+        self.sample_hz = self.declare_parameter("sample_hz", 250.0).value
+        corner = tuple(self.declare_parameter("container_min_corner", [-0.2, 0.32, 0.76]).value)
+        cup = self.declare_parameter("cup_length_m", 0.15).value
+        layout = CellLayout(container_min_corner=corner)
+        self.planner = MotionPlanner(layout, PlannerConfig.for_tool(cup, self.declare_parameter("cup_radius_m", 0.02).value))
+        self.scene: SourceScene | None = None
+        self.q: np.ndarray | None = None
+        group = ReentrantCallbackGroup()
+        self.create_subscription(SourceScene, "source_scene", self.on_scene, LATCHED, callback_group=group)
+        self.create_subscription(JointState, "joint_states", self.on_joints, 10, callback_group=group)
+        self.arm = ActionClient(self, ExecuteTrajectory, "sim/execute_trajectory", callback_group=group)
+        self.suction = self.create_client(SetBool, "sim/suction", callback_group=group)
+        self.teleport = self.create_client(TeleportBox, "sim/teleport_box", callback_group=group)
+        self.server = ActionServer(self, ExecutePickPlace, "execute_pick_place", self.on_execute,
+                                   cancel_callback=lambda _: CancelResponse.ACCEPT, callback_group=group)
+        self.get_logger().info(f"motion executor in {self.mode} mode")
+
+    def on_scene(self, msg: SourceScene):
+        self.scene = msg
+
+    def on_joints(self, msg: JointState):
+        self.q = np.array(msg.position, float)
+
+    def on_execute(self, goal_handle):
+        result = ExecutePickPlace.Result()
+        try:
+            run = self.teleported if self.mode == "teleport" else self.planned
+            result.success, result.message, placed = run(goal_handle)
+            if placed is not None:
+                result.placed_pose = convert.matrix_to_pose(placed)
+        except Canceled as why:
+            goal_handle.canceled()
+            result.message = f"canceled: {why}"
+            return result
+        except Exception as error:  # report, never crash the cell
+            result.success, result.message = False, f"executor error: {type(error).__name__}: {error}"
+        goal_handle.succeed() if result.success else goal_handle.abort()
+        return result
+
+    def teleported(self, goal_handle):
+        plan = goal_handle.request.plan
+        self.feedback(goal_handle, "transfer", 0.5)
+        request = TeleportBox.Request(pick_pose=plan.box_pose, size=plan.box_size, place_pose=plan.placed_box_pose)
+        reply = self.wait(self.teleport.call_async(request), "sim/teleport_box")
+        self.feedback(goal_handle, "retreat", 1.0)
+        placed = convert.pose_to_matrix(reply.placed_pose) if reply.success else None
+        return reply.success, "placed" if reply.success else f"teleport: {reply.message}", placed
+
+    def planned(self, goal_handle):
+        plan, scene, q = goal_handle.request.plan, self.scene, self.q
+        if scene is None or q is None:
+            return False, "plan: no source scene or joint state received yet", None
+        boxes = [SceneBox(b.id, convert.pose_to_matrix(b.pose), np.array([b.size.x, b.size.y, b.size.z]))
+                 for b in scene.boxes]
+        corner_m = np.asarray(plan.slot_corner, float) * self.metres_per_unit
+        extent_m = np.asarray(plan.slot_extent, float) * self.metres_per_unit
+        chain = self.planner.plan_pick_place(boxes, plan.box_id, plan.packing_state, plan.grasp_side, corner_m,
+                                             extent_m, q)
+        if isinstance(chain, PlanFailure):
+            return False, f"plan: {chain.reason}", None
+        names = [seg.name for seg in chain.segments]
+        durations = [seg.duration_s for seg in chain.segments]
+        sampled = chain.sample(self.sample_hz)
+        collisions = []
+        for what, mask in convert.vacuum_parts(names, durations, sampled.t_s):
+            t = sampled.t_s[mask]
+            reply = self.run_part(goal_handle, convert.joint_trajectory(t - t[0], sampled.q[mask]), names, durations,
+                                  float(t[0]), float(sampled.t_s[-1]))
+            collisions += [f"{c} ({what})" for c in reply.collisions]
+            if not reply.success:
+                return False, f"execution ({what}): {reply.message}", None
+            if what == "to grasp":
+                self.feedback(goal_handle, "grasp", float(t[-1] / sampled.t_s[-1]))
+                held = self.wait(self.suction.call_async(SetBool.Request(data=True)), "sim/suction")
+                if not held.success:
+                    return False, f"execution: suction did not hold the box ({held.message})", None
+            elif what == "holding":
+                self.feedback(goal_handle, "release", float(t[-1] / sampled.t_s[-1]))
+                self.wait(self.suction.call_async(SetBool.Request(data=False)), "sim/suction")
+        message = "placed" + (f" with {len(collisions)} contacts: {'; '.join(collisions[:3])}" if collisions else "")
+        return True, message, chain.world_T_box_placed
+
+    def run_part(self, goal_handle, trajectory, names, durations, t0: float, total: float):
+        """Execute one part on the arm, turning its progress into phase feedback; raises Canceled."""
+        duration = trajectory.points[-1].time_from_start.sec + trajectory.points[-1].time_from_start.nanosec * 1e-9
+
+        def on_feedback(msg):
+            t = t0 + msg.feedback.progress * duration
+            self.feedback(goal_handle, convert.phase_at(names, durations, t), t / total)
+
+        handle = self.wait(self.arm.send_goal_async(ExecuteTrajectory.Goal(trajectory=trajectory),
+                                                    feedback_callback=on_feedback), "sim/execute_trajectory goal")
+        if not handle.accepted:
+            raise RuntimeError("the arm refused the trajectory")
+        outcome = handle.get_result_async()
+        while not outcome.done():
+            if goal_handle.is_cancel_requested:
+                self.wait(handle.cancel_goal_async(), "trajectory cancel")
+                self.wait(outcome, "trajectory result")
+                raise Canceled("arm stopped on request")
+            threading.Event().wait(0.02)
+        return outcome.result().result
+
+    def feedback(self, goal_handle, phase: str, progress: float):
+        goal_handle.publish_feedback(ExecutePickPlace.Feedback(phase=phase, progress=float(min(max(progress, 0.0), 1.0))))
+
+    def wait(self, future, what: str):
+        """The result of ``future``, waited for in this callback thread (the executor serves the others)."""
+        done = threading.Event()
+        future.add_done_callback(lambda _: done.set())
+        if not done.wait(CALL_TIMEOUT_S):
+            raise TimeoutError(f"no answer from {what} within {CALL_TIMEOUT_S} s")
+        return future.result()
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = ExecutorNode()
+    try:
+        rclpy.spin(node, executor=MultiThreadedExecutor(num_threads=4))
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

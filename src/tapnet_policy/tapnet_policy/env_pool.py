@@ -1,0 +1,142 @@
+"""Many TAP environments stepped together, optionally spread over worker processes.
+
+The trainer's main process runs the network on the whole batch; the workers step their environments
+and compute the features of the next state, which is most of the per-step CPU time. Each environment
+packs a fresh random instance every episode, from its own seeded generator.
+
+Reward: the paper's final compactness ``C``, handed out densely as ``C_t - C_{t-1}``, where ``C_t`` is
+the compactness of the episode so far (0 before the first box). The sum telescopes to the final
+``C`` in every target setting, so with ``gamma = 1`` the return is exactly the paper's reward; in the
+single setting each step's reward is the placed box's volume over the container's.
+"""
+from __future__ import annotations
+
+import multiprocessing as mp
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from .baselines import GreedyEMS
+from .env import EnvConfig, TapEnv
+from .features import Features, features
+from .generators import generate, source_layout
+from .instances import Instance
+
+
+@dataclass(frozen=True)
+class Transition:
+    """What one environment returns after a step."""
+
+    features: Features
+    """The next state (the first state of a new episode when ``done``)."""
+    reward: float
+    """``C_t - C_{t-1}``."""
+    done: bool
+    """The step ended the episode."""
+    final: tuple[float, int, int | None] | None
+    """``(C, N_t, delta N_t)`` of the episode that just ended, else ``None``."""
+
+
+class _Envs:
+    """The environments of one worker."""
+
+    def __init__(self, kind: str, n_boxes: int, config: EnvConfig, seeds: list[tuple[int, ...]]):
+        self.kind, self.n_boxes = kind, n_boxes
+        self.envs = [TapEnv(config) for _ in seeds]
+        self.rngs = [np.random.default_rng(list(s)) for s in seeds]
+        self.episodes = 0
+        self.expert = GreedyEMS()
+
+    def _new_episode(self, e: int) -> Features:
+        sizes = generate(self.kind, self.n_boxes, self.rngs[e])
+        self.envs[e].reset(Instance(f"train-{self.episodes}", sizes, source_layout(sizes)))
+        self.episodes += 1
+        return features(self.envs[e])
+
+    def reset(self) -> list[Features]:
+        return [self._new_episode(e) for e in range(len(self.envs))]
+
+    def expert_actions(self) -> list[tuple[int, int]]:
+        return [self.expert.select(env) for env in self.envs]
+
+    def step(self, actions: list[tuple[int, int]]) -> list[Transition]:
+        out = []
+        for e, (env, (j, k)) in enumerate(zip(self.envs, actions)):
+            before = env.metrics().C
+            env.step(j, k)
+            metrics = env.metrics()
+            if env.done:
+                out.append(Transition(self._new_episode(e), metrics.C - before, True,
+                                      (metrics.C, metrics.N_t, metrics.delta_N_t)))
+            else:
+                out.append(Transition(features(env), metrics.C - before, False, None))
+        return out
+
+
+def _worker(pipe, kind, n_boxes, config, seeds) -> None:
+    torch.set_num_threads(1)
+    envs = _Envs(kind, n_boxes, config, seeds)
+    while True:
+        command, payload = pipe.recv()
+        if command == "close":
+            return
+        pipe.send(getattr(envs, command)(*payload))
+
+
+class EnvPool:
+    """``num_envs`` environments, split over ``num_workers`` processes (0: all in this process).
+
+    Environment ``e`` draws its instances from ``np.random.default_rng([seed, 7, e])``, so a run is
+    reproducible whatever the number of workers.
+    """
+
+    def __init__(self, kind: str, n_boxes: int, config: EnvConfig, num_envs: int, num_workers: int,
+                 seed: int):
+        seeds = [(seed, 7, e) for e in range(num_envs)]
+        if num_workers == 0:
+            self._local = _Envs(kind, n_boxes, config, seeds)
+            return
+        self._local = None
+        chunks = np.array_split(np.arange(num_envs), num_workers)
+        context = mp.get_context("spawn")  # a fork would copy the trainer's torch threads and state
+        self._pipes, self._procs = [], []
+        for chunk in chunks:
+            ours, theirs = context.Pipe()
+            proc = context.Process(target=_worker, daemon=True,
+                                   args=(theirs, kind, n_boxes, config, [seeds[e] for e in chunk]))
+            proc.start()
+            self._pipes.append(ours)
+            self._procs.append(proc)
+        self._chunks = [len(c) for c in chunks]
+
+    def _call(self, command: str, per_env: list | None = None) -> list:
+        if self._local is not None:
+            return getattr(self._local, command)(*([per_env] if per_env is not None else []))
+        start = 0
+        for pipe, size in zip(self._pipes, self._chunks):
+            payload = (per_env[start:start + size],) if per_env is not None else ()
+            pipe.send((command, payload))
+            start += size
+        return [item for pipe in self._pipes for item in pipe.recv()]
+
+    def reset(self) -> list[Features]:
+        """Start an episode in every environment; the first states."""
+        return self._call("reset")
+
+    def expert_actions(self) -> list[tuple[int, int]]:
+        """The Greedy EMS pair ``(j, k)`` of every environment's current state."""
+        return self._call("expert_actions")
+
+    def step(self, actions: list[tuple[int, int]]) -> list[Transition]:
+        """Step environment ``e`` with pair ``actions[e]``; finished episodes restart at once."""
+        return self._call("step", actions)
+
+    def close(self) -> None:
+        """Stop the worker processes."""
+        if self._local is not None:
+            return
+        for pipe in self._pipes:
+            pipe.send(("close", ()))
+        for proc in self._procs:
+            proc.join(timeout=5)

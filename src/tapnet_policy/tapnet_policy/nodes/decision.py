@@ -1,0 +1,146 @@
+"""From a perceived scene and the cell's placements to a packing decision, and back to metres.
+
+No ROS here: the policy node converts messages to these arrays. Frames and units: the scene is in the world
+frame (metres, ``world_T_box`` (4, 4) per box); the container grid frame has its origin at the inner floor's
+min corner and the world's axes (``world_T_container``), in grid units of ``metres_per_unit`` metres.
+Packing state ``s = 2 a + r`` as in ``tapnet_perception.boxes``: local axis ``a`` ends up vertical and is the
+grasped axis.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from tapnet_perception.boxes import N_STATES, oriented_axes
+from tapnet_perception.precedence import Precedence
+
+from ..container import Placement
+from ..env import TapEnv
+
+MIN_FACE_NORMAL_Z = -0.05
+"""A face whose outward normal points lower than this cannot be grasped (the cup would come from below);
+the motion planner's ``GraspConfig.min_face_normal_z``."""
+HELD_STATES = (4, 5)
+"""States of a held box re-measured in its grasp frame (local Z = grasp axis, held_box.py): Z vertical."""
+
+
+@dataclass(frozen=True)
+class Decision:
+    """One chosen pick and place."""
+
+    index: int
+    """Row of the box in the scene arrays."""
+    state: int
+    """Packing state 0..5."""
+    side: int
+    """Grasped face along the state's vertical axis: +1 or -1."""
+    container: int
+    """Container index the box goes to."""
+    corner: tuple[int, int, int]
+    """Resting min corner in the container grid frame (grid units)."""
+    extent: tuple[int, int, int]
+    """Extent along the container axes (grid units)."""
+    ems: tuple[int, ...]
+    """The chosen EMS ``(cx, cy, cz, dx, dy, dz)``."""
+    score: float
+    """The policy's score of the pair, when it has one; else 0."""
+
+
+def sizes_in_units(sizes_m: np.ndarray, metres_per_unit: float) -> np.ndarray:
+    """Perceived extents (n, 3) m to whole grid units (n, 3) int64, at least one unit."""
+    return np.maximum(np.rint(np.asarray(sizes_m, float) / metres_per_unit), 1).astype(np.int64).reshape(-1, 3)
+
+
+def graspable_faces(prec: Precedence, world_T_boxes: np.ndarray) -> np.ndarray:
+    """``(n, 3, 2)`` bool: face ``side`` (0 negative, 1 positive) of local axis ``a`` of box i is free of
+    blockers and does not face down (``MIN_FACE_NORMAL_Z``)."""
+    free = ~prec.ab.any(axis=-1)  # blockers among the scene's boxes, which are all still in the source
+    normal_z = np.asarray(world_T_boxes)[:, 2, :3]  # (n, 3) world z of each local axis
+    upright = np.stack([-normal_z, normal_z], axis=-1) >= MIN_FACE_NORMAL_Z
+    return free & upright
+
+
+def state_filter(faces: np.ndarray, excluded: np.ndarray, held: int | None) -> np.ndarray:
+    """``(6 n,)`` bool states a decision may use: a graspable face on the vertical axis, box not excluded;
+    with ``held`` only that box's ``HELD_STATES``."""
+    n = len(faces)
+    axis = np.arange(N_STATES) // 2
+    ok = faces[:, axis].any(axis=-1) & ~np.asarray(excluded, bool)[:, None]  # (n, 6)
+    if held is not None:
+        ok[:] = False
+        ok[held, list(HELD_STATES)] = True
+    return ok.reshape(n * N_STATES)
+
+
+def restore(env: TapEnv, sizes_units: np.ndarray, prec: Precedence, placements: list[list[Placement]],
+            states: np.ndarray) -> None:
+    """Rebuild ``env`` for one decision: the perceived source, the packed containers, the allowed states."""
+    env.restore(sizes_units, prec, placements, state_filter=states)
+
+
+def decide(env: TapEnv, policy, faces: np.ndarray, world_T_boxes: np.ndarray) -> Decision | None:
+    """The policy's pair on the restored ``env`` as a ``Decision``; None when no pair is valid."""
+    obs = env.observation
+    if not obs.valid.any():
+        return None
+    j, k = policy.select(env)
+    index, state = divmod(int(j), N_STATES)
+    axis = state // 2
+    sides = [s for s in (1, 0) if faces[index, axis, s]] or [1, 0]
+    # The free face that looks up most: the cup comes from above where it can.
+    normal_z = np.asarray(world_T_boxes)[index, 2, axis]
+    side = max(sides, key=lambda s: normal_z * (2 * s - 1))
+    ems = tuple(int(v) for v in obs.ems[k])
+    corner = (ems[0], ems[1], int(obs.z_rest[j, k]))
+    score = float(getattr(policy, "last_score", 0.0) or 0.0)
+    return Decision(index, state, 2 * side - 1, int(obs.ems_container[k]), corner,
+                    tuple(int(v) for v in obs.state_sizes[j]), ems, score)
+
+
+def placements_by_container(records, open_container: int) -> list[list[Placement]]:
+    """Placement lists for containers ``0..open_container`` from ``(container, pick, state, corner, extent)``."""
+    out: list[list[Placement]] = [[] for _ in range(max(open_container, 0) + 1)]
+    for container, pick, state, corner, extent in records:
+        if 0 <= container < len(out):
+            out[container].append(Placement(int(pick), int(state), tuple(int(v) for v in corner),
+                                            tuple(int(v) for v in extent)))
+    return out
+
+
+def placed_box_pose(state: int, side: int, corner, extent, world_T_container: np.ndarray,
+                    metres_per_unit: float) -> np.ndarray:
+    """(4, 4) world_T_box of the box at rest in its slot: local axes as the state orders them, the grasped
+    face (``side`` of the vertical axis) on top."""
+    u, v, a = oriented_axes(state)
+    rotation = np.zeros((3, 3))
+    rotation[:, a] = (0.0, 0.0, float(side))
+    rotation[:, u] = (1.0, 0.0, 0.0)
+    rotation[:, v] = (0.0, 1.0, 0.0)
+    if np.linalg.det(rotation) < 0:
+        rotation[:, v] *= -1.0  # a box is symmetric: flipping one axis keeps the same cuboid
+    pose = np.eye(4)
+    pose[:3, :3] = rotation
+    pose[:3, 3] = (np.asarray(world_T_container)[:3, :3] @ ((np.asarray(corner) + np.asarray(extent) / 2) * metres_per_unit)
+                   + np.asarray(world_T_container)[:3, 3])
+    return pose
+
+
+def face_tool_pose(world_T_box: np.ndarray, size_m, axis: int, side: int) -> np.ndarray:
+    """(4, 4) TCP pose on the centre of face ``side`` (+-1) of local ``axis``, z into the face."""
+    world_T_box = np.asarray(world_T_box, float)
+    normal = world_T_box[:3, axis] * side
+    x = world_T_box[:3, (axis + 1) % 3]
+    z = -normal
+    pose = np.eye(4)
+    pose[:3, :3] = np.column_stack([x, np.cross(z, x), z])
+    pose[:3, 3] = world_T_box[:3, 3] + normal * np.asarray(size_m, float)[axis] / 2
+    return pose
+
+
+def released(prec: Precedence, index: int) -> Precedence:
+    """``prec`` with box ``index`` taken out of the source: it is held, nothing blocks it any more."""
+    mb, ab = prec.mb.copy(), prec.ab.copy()
+    mb[index], mb[:, index] = False, False
+    ab[index], ab[..., index] = False, False
+    return Precedence(mb=mb, ab=ab)

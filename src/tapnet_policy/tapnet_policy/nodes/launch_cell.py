@@ -1,0 +1,200 @@
+"""`tapnet-cell`: the packing cell as one command, one process per node, in a loopback-only namespace.
+
+    tapnet-cell --episodes K --seed S --out DIR [--boxes 20] [--target multi-last] [--policy greedy-ems]
+                [--perception rgbd|truth] [--motion plan|teleport] [--soak N] [--fault kill-policy@P]
+
+Starts the sim, source and container perception, policy, motion executor, recorder and orchestrator nodes
+(each ``python -m <module> --ros-args --params-file config/cell.yaml -p ...``), restarts a node that dies,
+runs the episodes and writes under DIR: ``bag/`` (MCAP), ``episode_<k>.png``, ``logs/<node>.log`` and
+``summary.json`` (C, N_t, delta_N_t per episode and their means, the modes that ran, restarts, memory).
+``--soak N`` runs N short episodes and reports each node's memory growth.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+from . import loopback
+from .episode import mean_of
+
+REPO_CONFIG = Path(__file__).resolve().parents[4] / "config" / "cell.yaml"
+NODES = {
+    "sim": "tapnet_sim.nodes.sim_node",
+    "source_perception": "tapnet_perception.nodes.source_perception_node",
+    "container_perception": "tapnet_perception.nodes.container_perception_node",
+    "policy": "tapnet_policy.nodes.policy_node",
+    "motion_executor": "tapnet_motion.nodes.executor_node",
+    "recorder": "tapnet_policy.nodes.recorder_node",
+}
+"""Node processes beside the orchestrator, in start order (the recorder stops last)."""
+ORCHESTRATOR = "tapnet_policy.nodes.orchestrator_node"
+IMAGE_TOPICS = [f"{c}_camera/{k}|sensor_msgs/msg/{t}|sensor" for c in ("source", "container")
+                for k, t in (("color/image_raw", "Image"), ("depth/image_raw", "Image"), ("camera_info", "CameraInfo"))]
+"""Camera topics; recorded with the simulated cell's reliable camera QoS (config/cell.yaml image_qos)."""
+TOPICS = ["cell_state|tapnet_interfaces/msg/CellState|latched", "source_scene|tapnet_interfaces/msg/SourceScene|latched",
+          "container_state|tapnet_interfaces/msg/ContainerState|latched",
+          "sim/ground_truth|tapnet_interfaces/msg/GroundTruth|latched",
+          "source_scene/markers|visualization_msgs/msg/MarkerArray|latched",
+          "container_state/markers|visualization_msgs/msg/MarkerArray|latched",
+          "chosen_pick/markers|visualization_msgs/msg/MarkerArray|latched",
+          "joint_states|sensor_msgs/msg/JointState|default"]
+
+
+def parse_args(argv) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(prog="tapnet-cell", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--episodes", type=int, default=1, help="episodes to run")
+    parser.add_argument("--seed", type=int, default=0, help="seeds every episode's boxes (episode k: seed, k)")
+    parser.add_argument("--out", required=True, help="output folder (bag, PNGs, summary.json, logs)")
+    parser.add_argument("--boxes", type=int, default=20, help="source boxes per episode")
+    parser.add_argument("--generator", default="rand", help="box generator: rand, fix, ppsg")
+    parser.add_argument("--layout", choices=("stacked", "aligned"), default="stacked",
+                        help="boxes dropped casually, or laid out axis-aligned")
+    parser.add_argument("--target", choices=("single", "multi-all", "multi-last"), default="multi-last")
+    parser.add_argument("--policy", default="greedy-ems", help="tapnet_policy.policies.make_policy spec")
+    parser.add_argument("--perception", choices=("rgbd", "truth"), default="rgbd",
+                        help="boxes from the source camera, or the simulator's ground truth")
+    parser.add_argument("--motion", choices=("plan", "teleport"), default="plan",
+                        help="planned arm motion, or the simulator moving the box")
+    parser.add_argument("--soak", type=int, default=0, metavar="N", help="run N episodes and report memory growth")
+    parser.add_argument("--fault", default="", help="kill-policy@P: SIGKILL the policy node after P placements")
+    parser.add_argument("--bag-images", action=argparse.BooleanOptionalAction, default=True,
+                        help="record the camera images in the bag")
+    parser.add_argument("--params", default=str(REPO_CONFIG), help="ROS parameter file of all nodes")
+    parser.add_argument("--timeout", type=float, default=1800.0, help="give up after this many seconds")
+    return parser.parse_args(argv)
+
+
+class Graph:
+    """The node processes: start, supervise (restart what dies), stop; each one's log under DIR/logs."""
+
+    def __init__(self, args, out: Path):
+        self.args, self.out = args, out
+        (out / "logs").mkdir(parents=True, exist_ok=True)
+        self.procs: dict[str, subprocess.Popen] = {}
+        self.restarts = {name: 0 for name in NODES}
+        self.stopping = False
+
+    def argv(self, module: str, params: dict) -> list[str]:
+        overrides = [arg for key, value in params.items() for arg in ("-p", f"{key}:={value}")]
+        return [sys.executable, "-m", module, "--ros-args", "--params-file", self.args.params, *overrides]
+
+    def node_params(self, name: str) -> dict:
+        a = self.args
+        return {"source_perception": {"mode": a.perception}, "motion_executor": {"mode": a.motion},
+                "policy": {"policy": a.policy, "seed": a.seed, "target": a.target, "source_kind": a.generator},
+                "recorder": {"path": str(self.out / "bag"),
+                             "topics": json.dumps(TOPICS + (IMAGE_TOPICS if a.bag_images else []))}}.get(name, {})
+
+    def start(self, name: str) -> None:
+        log = open(self.out / "logs" / f"{name}.log", "a")
+        self.procs[name] = subprocess.Popen(self.argv(NODES[name], self.node_params(name)), stdout=log,
+                                            stderr=subprocess.STDOUT, env=loopback.ros_env())
+
+    def start_all(self) -> None:
+        for name in NODES:
+            self.start(name)
+
+    def supervise(self) -> None:
+        """Restart any node that exits while the cell runs (a crash or an injected fault)."""
+        while not self.stopping:
+            for name, proc in list(self.procs.items()):
+                if proc.poll() is not None and not self.stopping:
+                    self.restarts[name] += 1
+                    print(f"tapnet-cell: {name} exited ({proc.returncode}); restarting", flush=True)
+                    self.start(name)
+            time.sleep(0.2)
+
+    def memory_mb(self) -> dict[str, float]:
+        """Resident memory of each node process now (MB)."""
+        out = {}
+        for name, proc in self.procs.items():
+            try:
+                status = Path(f"/proc/{proc.pid}/status").read_text()
+                out[name] = int(next(l for l in status.splitlines() if l.startswith("VmRSS")).split()[1]) / 1024
+            except (OSError, StopIteration):
+                pass
+        return out
+
+    def stop(self) -> None:
+        self.stopping = True
+        order = [n for n in self.procs if n != "recorder"] + ["recorder"]
+        for name in order:
+            proc = self.procs[name]
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+
+
+def run(args) -> int:
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    episodes = args.soak or args.episodes
+    graph = Graph(args, out)
+    graph.start_all()
+    threading.Thread(target=graph.supervise, daemon=True).start()
+    kill_at = int(args.fault.split("@")[1]) if args.fault.startswith("kill-policy@") else None
+    orchestrator_params = {"episodes": episodes, "seed": args.seed, "box_count": args.boxes, "generator": args.generator,
+                           "stacked": args.layout == "stacked", "target": args.target, "out_dir": str(out)}
+    start = time.monotonic()
+    orchestrator = subprocess.Popen(graph.argv(ORCHESTRATOR, orchestrator_params), stdout=subprocess.PIPE,
+                                    stderr=open(out / "logs" / "cell_orchestrator.log", "a"), text=True,
+                                    env=loopback.ros_env())
+    timer = threading.Timer(args.timeout, orchestrator.kill)
+    timer.start()
+    results, memory, error, placed = [], [], None, 0
+    for line in orchestrator.stdout:
+        if not line.startswith("CELL_EVENT "):
+            continue
+        event = json.loads(line[len("CELL_EVENT "):])
+        if event["event"] == "placed":
+            placed += 1
+            if kill_at is not None and placed == kill_at:
+                print(f"tapnet-cell: fault injection: SIGKILL policy after {placed} placements", flush=True)
+                graph.procs["policy"].kill()
+        elif event["event"] == "episode_done":
+            results.append(event)
+            memory.append(graph.memory_mb())
+            print(f"episode {event['episode']}: C = {event['C']:.3f}  N_t = {event['N_t']}  delta_N_t = "
+                  f"{event['delta_N_t']}  packed {event['packed']}/{event['total']}  ({event['status']}, "
+                  f"{event['wall_s']} s)", flush=True)
+        elif event["event"] == "error":
+            error = event["message"]
+    code = orchestrator.wait()
+    timer.cancel()
+    graph.stop()
+    summary = {"episodes": results, "C_mean": mean_of(results, "C"), "N_t_mean": mean_of(results, "N_t"),
+               "delta_N_t_mean": mean_of(results, "delta_N_t"),
+               "modes": {"perception": args.perception, "motion": args.motion, "policy": args.policy,
+                         "target": args.target, "generator": args.generator, "layout": args.layout, "boxes": args.boxes},
+               "seed": args.seed, "restarts": graph.restarts, "wall_s": round(time.monotonic() - start, 1),
+               "bag": str(out / "bag"), "error": error, "orchestrator_exit": code}
+    if memory:
+        summary["memory_mb"] = {"first_episode": memory[0], "last_episode": memory[-1],
+                                "growth": {n: round(memory[-1].get(n, 0) - v, 1) for n, v in memory[0].items()}}
+    (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+    print(f"C mean {summary['C_mean']}, N_t mean {summary['N_t_mean']}, delta_N_t mean {summary['delta_N_t_mean']} "
+          f"over {len(results)} episodes ({args.perception} perception, {args.motion} motion); wrote {out}/summary.json")
+    if args.soak and memory:
+        print("memory growth (MB) first -> last episode: " + json.dumps(summary["memory_mb"]["growth"]))
+    return 0 if code == 0 and len(results) == episodes else 1
+
+
+def main(argv=None) -> int:
+    args = parse_args(sys.argv[1:] if argv is None else argv)
+    loopback.enter()
+    return run(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,150 @@
+"""Policy node: the ``get_next_pick`` service (tapnet_interfaces/GetNextPick) over the latest source scene
+and the cell's real placements.
+
+Subscribes the latched ``source_scene`` and ``cell_state``; publishes ``chosen_pick/markers``. The policy is
+``tapnet_policy.policies.make_policy(policy, seed, target, source)``. Each request restores a ``TapEnv`` from
+the scene (sizes rounded to grid units, precedence from the scene's edges) and the cell state's placements,
+so a restarted node continues where the cell is.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from tapnet_interfaces.msg import EMS, CellState, PickPlan, SourceScene
+from tapnet_interfaces.srv import GetNextPick
+from tapnet_perception.nodes.convert import LATCHED, box_arrays, matrix_to_pose, precedence_from_msgs, \
+    set_vector, vector
+from tapnet_perception.nodes.markers import box_markers
+from visualization_msgs.msg import MarkerArray
+
+from ..env import EnvConfig, TapEnv
+from ..policies import make_policy
+from ..settings import Target
+from . import decision
+
+Response = GetNextPick.Response
+
+
+class PolicyNode(Node):
+
+    def __init__(self):
+        super().__init__("policy")
+        spec = self.declare_parameter("policy", "greedy-ems").value
+        seed = self.declare_parameter("seed", 0).value
+        target = Target(self.declare_parameter("target", "multi-last").value)
+        source = self.declare_parameter("source_kind", "rand").value
+        self.metres_per_unit = self.declare_parameter("metres_per_unit", 0.004).value
+        size = tuple(int(v) for v in self.declare_parameter("container_size_units", [100, 100, 100]).value)
+        self.world_T_container = np.eye(4)
+        self.world_T_container[:3, 3] = self.declare_parameter("container_min_corner", [-0.2, 0.32, 0.76]).value
+        self.policy = make_policy(spec, seed, target, source)
+        self.env = TapEnv(EnvConfig(container_size=size, target=target))
+        self.scene: SourceScene | None = None
+        self.cell: CellState | None = None
+        self.create_subscription(SourceScene, "source_scene", self.on_scene, LATCHED)
+        self.create_subscription(CellState, "cell_state", self.on_cell_state, LATCHED)
+        self.marker_pub = self.create_publisher(MarkerArray, "chosen_pick/markers", LATCHED)
+        self.create_service(GetNextPick, "get_next_pick", self.on_get_next_pick)
+        self.get_logger().info(f"policy {self.policy.name} ({target.value}) ready")
+
+    def on_scene(self, msg: SourceScene):
+        self.scene = msg
+
+    def on_cell_state(self, msg: CellState):
+        self.cell = msg
+
+    def on_get_next_pick(self, request, response):
+        start = time.perf_counter()
+        try:
+            response.status, response.message = self.answer(request, response.plan)
+        except Exception as error:  # a policy fault must not take the cell down: report it
+            response.status, response.message = Response.POLICY_ERROR, f"{type(error).__name__}: {error}"
+        response.decision_ms = (time.perf_counter() - start) * 1e3
+        return response
+
+    def answer(self, request, plan: PickPlan) -> tuple[int, str]:
+        """Fill ``plan``; returns ``(status, message)``."""
+        scene, cell = self.scene, self.cell
+        if scene is None:
+            return Response.STALE_SCENE, "no source scene received yet"
+        if request.scene_sequence != scene.sequence:
+            return Response.STALE_SCENE, f"scene sequence {request.scene_sequence} is not the latest {scene.sequence}"
+        if cell is None:
+            return Response.POLICY_ERROR, "no cell state received yet: cannot know what is packed"
+        ids, sizes_m, poses = box_arrays(scene.boxes)
+        if not len(ids):
+            return Response.NO_FEASIBLE_PLACEMENT, "the source scene holds no box"
+        held = None
+        if request.only_box_id >= 0:
+            measured = vector(request.measured_size)
+            if request.only_box_id not in ids:
+                return Response.INVALID_REQUEST, f"only_box_id {request.only_box_id} is not in scene {scene.sequence}"
+            if not np.all(np.isfinite(measured)) or measured.min() <= 0.0:
+                return Response.INVALID_REQUEST, f"only_box_id needs a positive measured_size, got {measured.tolist()}"
+            held = int(np.flatnonzero(ids == request.only_box_id)[0])
+            sizes_m = sizes_m.copy()
+            sizes_m[held] = measured
+        elif request.only_box_id != -1:
+            return Response.INVALID_REQUEST, f"only_box_id {request.only_box_id} is neither -1 nor a box id"
+        if not np.all(np.isfinite(sizes_m)) or sizes_m.min() <= 0.0:
+            return Response.INVALID_REQUEST, "the scene holds a box with a non-positive or non-finite size"
+        try:
+            prec = precedence_from_msgs(scene.edges, ids)
+        except ValueError as error:
+            return Response.INVALID_REQUEST, str(error)
+        if held is not None:
+            prec = decision.released(prec, held)
+        excluded = np.isin(ids, np.asarray(request.exclude_box_ids, dtype=np.int64))
+        faces = decision.graspable_faces(prec, poses)
+        records = [(p.container_index, p.pick_index, p.packing_state, p.corner, p.extent) for p in cell.placements]
+        try:
+            decision.restore(self.env, decision.sizes_in_units(sizes_m, self.metres_per_unit), prec,
+                             decision.placements_by_container(records, cell.open_container),
+                             decision.state_filter(faces, excluded, held))
+        except ValueError as error:
+            return Response.INVALID_REQUEST, f"scene cannot be packed: {error}"
+        chosen = decision.decide(self.env, self.policy, faces, poses)
+        if chosen is None:
+            return (Response.NO_FEASIBLE_PLACEMENT,
+                    f"no box of {len(ids)} ({int(excluded.sum())} excluded) fits container {cell.open_container}")
+        self.fill_plan(plan, chosen, int(ids[chosen.index]), sizes_m[chosen.index], poses[chosen.index])
+        self.marker_pub.publish(box_markers(scene.header, "chosen_pick", [
+            (plan.box_id, sizes_m[chosen.index], poses[chosen.index])], 1.0))
+        return Response.OK, ""
+
+    def fill_plan(self, plan: PickPlan, chosen: decision.Decision, box_id: int, size_m, world_T_box):
+        axis = chosen.state // 2
+        placed = decision.placed_box_pose(chosen.state, chosen.side, chosen.corner, chosen.extent,
+                                          self.world_T_container, self.metres_per_unit)
+        place_tool = decision.face_tool_pose(placed, size_m, axis, 1 if placed[2, axis] > 0 else -1)
+        plan.box_id, plan.packing_state, plan.grasp_axis, plan.grasp_side = box_id, chosen.state, axis, chosen.side
+        plan.pick_pose = matrix_to_pose(decision.face_tool_pose(world_T_box, size_m, axis, chosen.side))
+        plan.place_pose = matrix_to_pose(place_tool)
+        plan.container_index = chosen.container
+        cx, cy, cz, dx, dy, dz = chosen.ems
+        plan.ems = EMS(x=cx, y=cy, z=cz, length=dx, width=dy, height=dz, container_index=chosen.container)
+        plan.score = chosen.score
+        plan.slot_corner, plan.slot_extent = list(chosen.corner), list(chosen.extent)
+        set_vector(plan.box_size, size_m)
+        plan.box_pose = matrix_to_pose(world_T_box)
+        plan.placed_box_pose = matrix_to_pose(placed)
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = PolicyNode()
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

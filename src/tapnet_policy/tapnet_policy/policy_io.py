@@ -1,0 +1,54 @@
+"""Loading an exported TAP-Net++ actor without knowing how it was serialised.
+
+``load_policy(path)`` returns a :class:`LoadedActor`, a scorer in the sense of
+:mod:`tapnet_policy.learned`. TorchScript (deprecated upstream in favour of ``torch.export``) stays
+behind this one function, so moving the files to another format changes nothing for the callers.
+"""
+from __future__ import annotations
+
+import json
+import os
+import warnings
+
+import torch
+
+from .export import META_FILE
+from .features import LAYOUT_VERSION
+
+
+class ModelFileError(ValueError):
+    """A model file that is missing, unreadable, or made for another feature layout."""
+
+
+class LoadedActor:
+    """An exported actor: ``actor(**collate(batch)) -> (B, Ns * M)`` logits; ``meta`` its metadata."""
+
+    def __init__(self, module, meta: dict):
+        self._module = module
+        self.meta = meta
+
+    def __call__(self, **batch) -> torch.Tensor:
+        return self._module(**batch)
+
+
+def load_policy(path: str) -> LoadedActor:
+    """Load the actor at ``path``; ``ModelFileError`` says what is wrong with a bad file."""
+    if not os.path.isfile(path):
+        raise ModelFileError(f"{path}: no such model file")
+    extra = {META_FILE: ""}
+    try:
+        with warnings.catch_warnings():  # the deprecation is what this module exists to contain
+            warnings.simplefilter("ignore", DeprecationWarning)
+            module = torch.jit.load(path, map_location="cpu", _extra_files=extra)
+    except (RuntimeError, ValueError) as e:
+        raise ModelFileError(f"{path}: not a readable TAP-Net++ model file ({str(e).splitlines()[0]})") from e
+    try:
+        meta = json.loads(extra[META_FILE])
+    except json.JSONDecodeError:
+        raise ModelFileError(f"{path}: has no {META_FILE} metadata; not exported by tapnet_policy.export")
+    version = meta.get("layout_version")
+    if version != LAYOUT_VERSION:
+        raise ModelFileError(f"{path}: made for observation layout {version}, this code reads layout "
+                             f"{LAYOUT_VERSION}; retrain or use a matching tapnet_policy")
+    module.eval()
+    return LoadedActor(module, meta)

@@ -1,0 +1,355 @@
+"""``tapnet-train``: PPO training of TAP-Net++ (paper sec. 3.2, "Network training"), CleanRL style.
+
+The action space is the valid (box state, EMS) pairs only (invalid pairs have probability zero). The
+reward is the paper's final compactness ``C``, handed out as the exactly equivalent telescoping
+``C_t - C_{t-1}`` (see :mod:`tapnet_policy.env_pool`) with ``gamma = 1``. Every episode packs a fresh
+random instance; a fixed seeded validation set is packed with argmax decoding every ``eval_every``
+updates, and the model with the best validation ``C`` is kept as ``best.pt``.
+
+Optionally the run starts by behaviour cloning Greedy EMS for ``bc_minutes`` (cross-entropy on its
+choices), which gives PPO a policy at the heuristic's level to improve on.
+
+Writes into ``run_dir``: ``checkpoint.pt`` (for ``--resume``), ``best.pt``, ``log.csv``, ``curve.png``;
+with ``--export`` the best actor as TorchScript plus its entry in the folder's ``manifest.json``.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import os
+import shlex
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from .bench import run_benchmark
+from .env import EnvConfig
+from .env_pool import EnvPool
+from .export import export_actor
+from .features import collate
+from .instances import make_instances
+from .learned import NetworkPolicy
+from .network import Actor, NetworkConfig, TapNetPP
+from .settings import Target
+
+
+@dataclass(frozen=True)
+class Args:
+    """Every setting of a training run."""
+
+    setting: str = "rand-single"
+    """Source kind and target setting, ``KIND-TARGET``: e.g. ``rand-single``, ``rand-multi-last``."""
+    boxes: int = 20
+    """Boxes per training and validation instance."""
+    seed: int = 1
+    """Seed of the network initialisation, sampling and training instances."""
+    minutes: float = 45.0
+    """Wall-clock budget of the whole run (behaviour cloning included), minutes."""
+    max_updates: int = 0
+    """Stop after this many PPO updates as well (0: only the time budget counts)."""
+    num_envs: int = 32
+    """Environments stepped in parallel."""
+    num_workers: int = 2
+    """Worker processes stepping the environments (0: all in the trainer's process)."""
+    rollout_steps: int = 16
+    """Steps per environment per update; the batch is ``num_envs * rollout_steps`` transitions."""
+    gamma: float = 1.0
+    """Discount; 1 keeps the return equal to the final ``C``."""
+    gae_lambda: float = 0.95
+    """GAE lambda."""
+    learning_rate: float = 3e-4
+    """Adam step size (PPO and behaviour cloning)."""
+    update_epochs: int = 4
+    """Passes over each batch."""
+    minibatch_size: int = 128
+    """Transitions per gradient step."""
+    clip_coef: float = 0.2
+    """PPO ratio clip."""
+    ent_coef: float = 0.01
+    """Entropy bonus weight."""
+    vf_coef: float = 0.5
+    """Value loss weight."""
+    max_grad_norm: float = 0.5
+    """Gradient norm clip."""
+    bc_minutes: float = 0.0
+    """Behaviour cloning of Greedy EMS before PPO, minutes (0: none)."""
+    eval_every: int = 20
+    """Validate (argmax) and checkpoint every this many updates."""
+    eval_instances: int = 50
+    """Validation instances, ``make_instances(kind, eval_instances, boxes, eval_seed)``."""
+    eval_seed: int = 1000
+    """Seed of the validation set (the benchmark uses seed 0)."""
+    dim: int = 64
+    """Network width ``D``."""
+    heads: int = 4
+    """Attention heads."""
+    feasibility: bool = True
+    """Use the feasibility branch (off: the ablation)."""
+    run_dir: str = "runs/rand-single"
+    """Folder of the checkpoints, log and curve."""
+    resume: bool = False
+    """Continue from ``run_dir/checkpoint.pt`` until the total budget is spent."""
+    export: str = ""
+    """After training, export the best actor to this ``.pt`` path and add it to the manifest."""
+
+    @property
+    def source(self) -> str:
+        return self.setting.split("-", 1)[0]
+
+    @property
+    def target(self) -> Target:
+        return Target(self.setting.split("-", 1)[1])
+
+    @property
+    def batch_size(self) -> int:
+        return self.num_envs * self.rollout_steps
+
+
+LOG_FIELDS = ["phase", "update", "steps", "minutes", "train_C", "loss", "value_loss", "entropy",
+              "approx_kl", "clip_fraction", "val_C", "val_N_t", "val_delta_N_t"]
+
+
+def parse_args(argv=None) -> Args:
+    """``Args`` from the command line: one ``--field-name`` per field."""
+    p = argparse.ArgumentParser(prog="tapnet-train", description=__doc__.split("\n")[0])
+    for f in dataclasses.fields(Args):
+        flag = "--" + f.name.replace("_", "-")
+        if f.type == "bool":
+            p.add_argument(flag, action=argparse.BooleanOptionalAction, default=f.default)
+        else:
+            p.add_argument(flag, type=type(f.default), default=f.default)
+    return Args(**vars(p.parse_args(argv)))
+
+
+def validate(net: TapNetPP, args: Args, instances) -> dict:
+    """Argmax benchmark summary (``C``, ``N_t``, ``delta_N_t`` means) on the validation set."""
+    net.eval()
+    doc = run_benchmark(instances, NetworkPolicy(Actor(net), "val"), EnvConfig(target=args.target),
+                        progress=False)
+    net.train()
+    return {key: doc["summary"][key]["mean"] for key in ("C", "N_t", "delta_N_t")}
+
+
+def to_pairs(flat: torch.Tensor, feats) -> tuple[list, list]:
+    """Flat indices of a batch -> per-state ``(row, k)`` in each state's own layout, and env pairs."""
+    m = max(len(f.ems) for f in feats)
+    rows_k = [divmod(int(a), m) for a in flat]
+    return rows_k, [f.env_action(r, k) for f, (r, k) in zip(feats, rows_k)]
+
+
+def flat_actions(rows_k: list, m: int) -> torch.Tensor:
+    """Per-state ``(row, k)`` -> flat indices in a batch padded to ``m`` EMS."""
+    return torch.tensor([r * m + k for r, k in rows_k])
+
+
+def minibatches(size: int, args: Args):
+    """Index arrays of ``update_epochs`` shuffled passes over ``size`` transitions."""
+    for _ in range(args.update_epochs):
+        order = np.random.permutation(size)
+        for start in range(0, size, args.minibatch_size):
+            yield order[start:start + args.minibatch_size]
+
+
+def behaviour_clone(net, optimizer, pool: EnvPool, args: Args, deadline: float, log) -> None:
+    """Cross-entropy on Greedy EMS's choices, on batches of its own trajectories, until ``deadline``."""
+    feats = pool.reset()
+    rounds = 0
+    while time.time() < deadline and (args.max_updates == 0 or rounds < args.max_updates):
+        batch, choices = [], []
+        for _ in range(args.rollout_steps):
+            expert = pool.expert_actions()
+            batch += feats
+            choices += [(f.row_of(j), k) for f, (j, k) in zip(feats, expert)]
+            feats = [t.features for t in pool.step(expert)]
+        for idx in minibatches(len(batch), args):
+            x = collate([batch[i] for i in idx])
+            logits, _ = net(**x)
+            loss = torch.nn.functional.cross_entropy(
+                logits, flat_actions([choices[i] for i in idx], x["ems"].shape[1]))
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+        rounds += 1
+        log({"phase": "bc", "update": rounds, "loss": loss.item()})
+
+
+def ppo_update(net, optimizer, batch, rows_k, logprobs, advantages, returns, args: Args) -> dict:
+    """``update_epochs`` passes of clipped-objective minibatch steps; the last minibatch's stats."""
+    for idx in minibatches(len(batch), args):
+        x = collate([batch[i] for i in idx])
+        logits, value = net(**x)
+        dist = torch.distributions.Categorical(logits=logits)
+        new_logprob = dist.log_prob(flat_actions([rows_k[i] for i in idx], x["ems"].shape[1]))
+        log_ratio = new_logprob - logprobs[idx]
+        ratio = log_ratio.exp()
+        adv = advantages[idx]
+        adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+        policy_loss = torch.max(-adv * ratio,
+                                -adv * ratio.clamp(1 - args.clip_coef, 1 + args.clip_coef)).mean()
+        value_loss = 0.5 * ((value - returns[idx]) ** 2).mean()
+        # Entropy over valid pairs only: p log p is 0 where p is 0, which Categorical gets as nan.
+        p = logits.softmax(-1)
+        entropy = -(p * logits.log_softmax(-1).nan_to_num(neginf=0.0)).sum(-1).mean()
+        loss = policy_loss - args.ent_coef * entropy + args.vf_coef * value_loss
+        optimizer.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(net.parameters(), args.max_grad_norm)
+        optimizer.step()
+    with torch.no_grad():
+        approx_kl = float(((ratio - 1) - log_ratio).mean())
+        clip_fraction = float(((ratio - 1).abs() > args.clip_coef).float().mean())
+    return {"loss": loss.item(), "value_loss": value_loss.item(), "entropy": entropy.item(),
+            "approx_kl": approx_kl, "clip_fraction": clip_fraction}
+
+
+def gae(rewards, values, dones, last_value, gamma, lam):
+    """Advantages and returns ``(T, E)`` from rewards, values, dones ``(T, E)`` and ``last_value (E,)``.
+
+    ``dones[t]`` says step ``t`` ended its episode, so ``values[t + 1]`` belongs to a new one.
+    """
+    steps = len(rewards)
+    advantages = torch.zeros_like(rewards)
+    running = torch.zeros_like(last_value)
+    for t in reversed(range(steps)):
+        next_value = last_value if t == steps - 1 else values[t + 1]
+        alive = 1.0 - dones[t]
+        delta = rewards[t] + gamma * next_value * alive - values[t]
+        running = delta + gamma * lam * alive * running
+        advantages[t] = running
+    return advantages, advantages + values
+
+
+def plot_curve(csv_path: str, png_path: str) -> None:
+    """Training ``C`` (episodes of each update) and validation ``C`` against minutes."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    with open(csv_path, newline="") as f:
+        rows = [r for r in csv.DictReader(f) if r["phase"] == "ppo"]
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for key, label in (("train_C", "training episodes (sampled)"), ("val_C", "validation (argmax)")):
+        points = [(float(r["minutes"]), float(r[key])) for r in rows if r[key]]
+        if points:
+            ax.plot(*zip(*points), label=label, marker="." if key == "val_C" else None)
+    ax.set_xlabel("minutes")
+    ax.set_ylabel("compactness C")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(png_path, dpi=100)
+    plt.close(fig)
+
+
+def train(args: Args) -> dict:
+    """Run the training that ``args`` describes; returns the best validation summary."""
+    torch.set_num_threads(1)
+    torch.manual_seed(args.seed)
+    np.random.seed(args.seed)
+    os.makedirs(args.run_dir, exist_ok=True)
+    paths = {name: os.path.join(args.run_dir, name) for name in
+             ("checkpoint.pt", "best.pt", "log.csv", "curve.png")}
+    net = TapNetPP(NetworkConfig(dim=args.dim, heads=args.heads, feasibility=args.feasibility))
+    optimizer = torch.optim.Adam(net.parameters(), lr=args.learning_rate, eps=1e-5)
+    state = {"update": 0, "steps": 0, "minutes": 0.0, "best": None, "bc_done": False}
+    if args.resume:
+        ckpt = torch.load(paths["checkpoint.pt"], weights_only=False)
+        net.load_state_dict(ckpt["model"])
+        optimizer.load_state_dict(ckpt["optimizer"])
+        state = ckpt["state"]
+    start = time.time() - 60 * state["minutes"]
+    deadline = start + 60 * args.minutes
+    log_file = open(paths["log.csv"], "a" if args.resume else "w", newline="")
+    writer = csv.DictWriter(log_file, LOG_FIELDS)
+    if not args.resume:
+        writer.writeheader()
+
+    def log(row):
+        writer.writerow({"minutes": f"{(time.time() - start) / 60:.3f}", **row})
+        log_file.flush()
+
+    def checkpoint() -> dict:
+        """Validate, keep the model if it is the best so far, save the checkpoint; the summary."""
+        val = validate(net, args, val_set)
+        if state["best"] is None or val["C"] > state["best"]["C"]:
+            state["best"] = {**val, "update": state["update"]}
+            torch.save(net.state_dict(), paths["best.pt"])
+        state["minutes"] = (time.time() - start) / 60
+        torch.save({"model": net.state_dict(), "optimizer": optimizer.state_dict(), "state": state,
+                    "args": dataclasses.asdict(args)}, paths["checkpoint.pt"])
+        return val
+
+    val_set = make_instances(args.source, args.eval_instances, args.boxes, args.eval_seed)
+    pool = EnvPool(args.source, args.boxes, EnvConfig(target=args.target), args.num_envs,
+                   args.num_workers, args.seed)
+    try:
+        if args.bc_minutes > 0 and not state["bc_done"]:
+            behaviour_clone(net, optimizer, pool, args, min(deadline, start + 60 * args.bc_minutes), log)
+            state["bc_done"] = True
+        feats = pool.reset()
+        progress = tqdm(total=int(60 * args.minutes), initial=int(time.time() - start), unit="s",
+                        desc=f"ppo {args.setting}")
+        while time.time() < deadline and (args.max_updates == 0 or state["update"] < args.max_updates):
+            batch, rows_k, logprobs, values, rewards, dones, finals = [], [], [], [], [], [], []
+            for _ in range(args.rollout_steps):
+                with torch.no_grad():
+                    logits, value = net(**collate(feats))
+                dist = torch.distributions.Categorical(logits=logits)  # -inf pairs are never drawn
+                flat = dist.sample()
+                logprobs.append(dist.log_prob(flat))
+                step_rows_k, env_actions = to_pairs(flat, feats)
+                batch += feats
+                rows_k += step_rows_k
+                values.append(value)
+                transitions = pool.step(env_actions)
+                feats = [t.features for t in transitions]
+                rewards.append(torch.tensor([t.reward for t in transitions], dtype=torch.float32))
+                dones.append(torch.tensor([float(t.done) for t in transitions]))
+                finals += [t.final[0] for t in transitions if t.final]
+            with torch.no_grad():
+                _, last_value = net(**collate(feats))
+            advantages, returns = gae(torch.stack(rewards), torch.stack(values), torch.stack(dones),
+                                      last_value, args.gamma, args.gae_lambda)
+            stats = ppo_update(net, optimizer, batch, rows_k, torch.cat(logprobs), advantages.flatten(),
+                               returns.flatten(), args)
+            state["update"] += 1
+            state["steps"] += args.batch_size
+            row = {"phase": "ppo", "update": state["update"], "steps": state["steps"],
+                   "train_C": f"{np.mean(finals):.4f}" if finals else "", **stats}
+            if state["update"] % args.eval_every == 0:
+                val = checkpoint()
+                row.update({"val_C": val["C"], "val_N_t": val["N_t"], "val_delta_N_t": val["delta_N_t"]})
+            log(row)
+            progress.update(int(time.time() - start) - progress.n)
+            progress.set_postfix(C=row["train_C"], val=(state["best"] or {}).get("C"))
+        progress.close()
+    finally:
+        pool.close()
+        log_file.close()
+    if state["best"] is None or state["update"] % args.eval_every:
+        checkpoint()
+    plot_curve(paths["log.csv"], paths["curve.png"])
+    if args.export:
+        net.load_state_dict(torch.load(paths["best.pt"]))
+        export_actor(net, args.export, {
+            "setting": {"source": args.source, "target": args.target.value, "boxes": args.boxes},
+            "command": "tapnet-train " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
+            "seed": args.seed, "training_minutes": round(state["minutes"], 2),
+            "behaviour_cloning_minutes": args.bc_minutes, "ppo_updates": state["update"],
+            "ppo_transitions": state["steps"], "validation": state["best"],
+            "network": {"dim": args.dim, "heads": args.heads, "feasibility": args.feasibility}})
+    return state["best"]
+
+
+def main(argv=None) -> int:
+    best = train(parse_args(argv))
+    print(f"best validation: {best}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,275 @@
+"""Simulator node (lifecycle): the pybullet cell behind the same interfaces a real camera and arm will have.
+
+configure builds the cell; activate starts publishing. While active it publishes, on every capture, each
+camera's ``<camera>_camera/color/image_raw`` (rgb8), ``<camera>_camera/depth/image_raw`` (32FC1, m) and
+``<camera>_camera/camera_info`` with sensor-data QoS, the latched ``<camera>_camera/pose`` (world_T_camera,
+OpenCV frame) and the evaluation-only latched ``sim/ground_truth``; ``joint_states`` at ``joint_state_hz``.
+It serves the arm as the ``sim/execute_trajectory`` action and the vacuum as ``sim/suction``
+(std_srvs/SetBool), and the cell as ``sim/reset_scene``, ``sim/capture``, ``sim/teleport_box`` and
+``sim/swap_container``. With ``autostart`` it configures and activates itself.
+"""
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import PoseStamped
+from rclpy.action import ActionServer, CancelResponse
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
+from sensor_msgs.msg import CameraInfo, Image, JointState
+from std_msgs.msg import Header
+from std_srvs.srv import SetBool
+from tapnet_interfaces.action import ExecuteTrajectory
+from tapnet_interfaces.msg import GroundTruth
+from tapnet_interfaces.srv import Capture, ResetScene, SwapContainer, TeleportBox
+from tapnet_perception.nodes.convert import LATCHED, array_to_image, image_qos, camera_info, detected_box, \
+    matrix_to_pose, pose_to_matrix, vector
+from tapnet_policy.generators import generate, source_layout
+
+from ..cell import CAMERA_NAMES, Cell
+from ..config import DepthNoiseConfig, SimConfig
+from ..frames import pose_from_matrix
+from ..robot import JOINT_NAMES
+from . import teleport
+
+import pybullet as p  # noqa: E402  (after the cell, which connects it)
+
+
+class SimNode(LifecycleNode):
+
+    def __init__(self):
+        super().__init__("sim")
+        self.declare_parameter("autostart", True)
+        self.declare_parameter("depth_noise", False)
+        self.declare_parameter("joint_state_hz", 10.0)
+        self.declare_parameter("chunk_s", 0.25)
+        self.declare_parameter("prefer_egl", True)
+        self.declare_parameter("image_qos", "sensor")
+        self.lock = threading.Lock()
+        self.cell: Cell | None = None
+        self.rng = np.random.default_rng(0)
+        self.episode, self.open_container = 0, 0
+        self.shipped: dict[int, int] = {}
+        self.pubs = {}
+
+    # ---- lifecycle -------------------------------------------------------------------------------------
+    def on_configure(self, state) -> TransitionCallbackReturn:
+        noise = DepthNoiseConfig() if self.get_parameter("depth_noise").value else None
+        self.cell = Cell(SimConfig(depth_noise=noise), prefer_egl=self.get_parameter("prefer_egl").value)
+        camera_qos = image_qos(self.get_parameter("image_qos").value)
+        for camera in CAMERA_NAMES:
+            for kind, msg_type in (("color/image_raw", Image), ("depth/image_raw", Image), ("camera_info", CameraInfo)):
+                self.pubs[f"{camera}/{kind}"] = self.create_lifecycle_publisher(msg_type, f"{camera}_camera/{kind}", camera_qos)
+            self.pubs[f"{camera}/pose"] = self.create_lifecycle_publisher(PoseStamped, f"{camera}_camera/pose", LATCHED)
+        self.pubs["truth"] = self.create_lifecycle_publisher(GroundTruth, "sim/ground_truth", LATCHED)
+        self.pubs["joints"] = self.create_lifecycle_publisher(JointState, "joint_states", 10)
+        group = ReentrantCallbackGroup()
+        self.create_service(ResetScene, "sim/reset_scene", self.on_reset_scene, callback_group=group)
+        self.create_service(Capture, "sim/capture", self.on_capture, callback_group=group)
+        self.create_service(TeleportBox, "sim/teleport_box", self.on_teleport_box, callback_group=group)
+        self.create_service(SwapContainer, "sim/swap_container", self.on_swap_container, callback_group=group)
+        self.create_service(SetBool, "sim/suction", self.on_suction, callback_group=group)
+        self.action_server = ActionServer(self, ExecuteTrajectory, "sim/execute_trajectory", self.on_execute,
+                                          cancel_callback=lambda _: CancelResponse.ACCEPT, callback_group=group)
+        self.create_timer(1.0 / self.get_parameter("joint_state_hz").value, self.publish_joints,
+                          callback_group=MutuallyExclusiveCallbackGroup())
+        self.get_logger().info(f"cell configured, renderer {self.cell.renderer.name}")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state) -> TransitionCallbackReturn:
+        result = super().on_activate(state)
+        with self.lock:
+            self.publish_frames()
+        return result
+
+    def on_cleanup(self, state) -> TransitionCallbackReturn:
+        if self.cell is not None:
+            self.cell.close()
+            self.cell = None
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state) -> TransitionCallbackReturn:
+        return self.on_cleanup(state)
+
+    @property
+    def active(self) -> bool:
+        return self.cell is not None and self.pubs["joints"].is_activated
+
+    # ---- publishing ------------------------------------------------------------------------------------
+    def publish_joints(self):
+        if not self.active:
+            return
+        with self.lock:
+            q = self.cell.robot.q()
+        msg = JointState(name=list(JOINT_NAMES), position=[float(v) for v in q])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.pubs["joints"].publish(msg)
+
+    def publish_frames(self):
+        """Render both cameras and publish them with the ground truth, all under one stamp; returns it."""
+        header = Header(stamp=self.get_clock().now().to_msg(), frame_id="world")
+        for camera in CAMERA_NAMES:
+            frame = self.cell.capture(camera, self.rng)
+            rig = self.cell.cameras[camera]
+            optical = Header(stamp=header.stamp, frame_id=f"{camera}_camera_optical")
+            self.pubs[f"{camera}/pose"].publish(PoseStamped(header=header, pose=matrix_to_pose(rig.world_T_camera)))
+            self.pubs[f"{camera}/camera_info"].publish(camera_info(rig.K, rig.config.width, rig.config.height, optical))
+            self.pubs[f"{camera}/color/image_raw"].publish(array_to_image(frame.color, optical))
+            self.pubs[f"{camera}/depth/image_raw"].publish(array_to_image(frame.depth, optical))
+        self.pubs["truth"].publish(self.ground_truth(header))
+        return header.stamp
+
+    def ground_truth(self, header) -> GroundTruth:
+        scene, config = self.cell.scene, self.cell.config
+        lo = np.asarray(config.source.centre_xy_m) - np.asarray(config.source.size_xy_m) / 2
+        hi = lo + np.asarray(config.source.size_xy_m)
+        contents = set(scene.container_contents()[0])
+        truth = GroundTruth(header=header, episode=self.episode, metres_per_unit=config.scale.metres_per_unit)
+        for box in scene.boxes():
+            truth.boxes.append(detected_box(box.box_id, box.size_m, box.world_T_box))
+            truth.location.append(teleport.location_of(
+                box.world_T_box[:3, 3], lo, hi, config.table.top_z_m, box.box_id in contents, self.open_container,
+                self.shipped.get(box.box_id)))
+        return truth
+
+    # ---- services --------------------------------------------------------------------------------------
+    def on_reset_scene(self, request, response):
+        if not self.active:
+            response.success, response.message = False, "sim is not active"
+            return response
+        with self.lock:
+            scene = self.cell.scene
+            if self.cell.suction.holding:
+                self.cell.suction.deactivate()
+            while scene.box_bodies:
+                scene.remove_last_box()
+            self.cell.robot.reset(np.asarray(self.cell.config.robot.home_q_rad))
+            self.rng = np.random.default_rng(request.seed)
+            self.episode, self.open_container, self.shipped = request.episode, 0, {}
+            try:
+                sizes = np.asarray(generate(request.generator, request.box_count, self.rng), dtype=np.int64)
+                settle = (scene.add_boxes_stacked(sizes, self.rng) if request.stacked
+                          else scene.add_boxes_layout(sizes, source_layout(sizes)))
+            except ValueError as error:
+                response.success, response.message = False, str(error)
+                return response
+            response.stamp = self.publish_frames()
+        response.success = True
+        response.message = f"{len(sizes)} boxes, settled={settle.settled}"
+        return response
+
+    def on_capture(self, request, response):
+        if self.active:
+            with self.lock:
+                response.stamp = self.publish_frames()
+        return response
+
+    def on_teleport_box(self, request, response):
+        response.box_id = -1
+        if not self.active:
+            response.success, response.message = False, "sim is not active"
+            return response
+        with self.lock:
+            scene = self.cell.scene
+            truth = scene.boxes()
+            centres = np.array([b.world_T_box[:3, 3] for b in truth]).reshape(-1, 3)
+            candidates = [b.box_id for b in truth if b.box_id not in self.shipped
+                          and b.box_id not in scene.container_contents()[0]]
+            world_T_perceived = pose_to_matrix(request.pick_pose)
+            box_id = teleport.nearest_box(centres, candidates, world_T_perceived[:3, 3])
+            if box_id < 0:
+                response.success, response.message = False, "no source box at the pick pose"
+                return response
+            target = teleport.teleport_target(truth[box_id].world_T_box, world_T_perceived,
+                                              pose_to_matrix(request.place_pose), truth[box_id].size_m,
+                                              vector(request.size))
+            body = scene.box_bodies[box_id]
+            p.resetBasePositionAndOrientation(body, *pose_from_matrix(target), physicsClientId=self.cell.client)
+            p.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0], physicsClientId=self.cell.client)
+            scene.settle()
+            response.placed_pose = matrix_to_pose(scene.world_T_box(box_id))
+        response.success, response.message, response.box_id = True, "teleported", box_id
+        return response
+
+    def on_swap_container(self, request, response):
+        with self.lock:
+            scene = self.cell.scene
+            for box_id in scene.container_contents()[0]:
+                if box_id in self.shipped:
+                    continue
+                self.shipped[box_id] = self.open_container
+                body = scene.box_bodies[box_id]
+                p.resetBasePositionAndOrientation(body, *pose_from_matrix(teleport.storage_pose(len(self.shipped))),
+                                                  physicsClientId=self.cell.client)
+                p.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0], physicsClientId=self.cell.client)
+            self.open_container = request.container_index
+            scene.settle()
+        response.success, response.message = True, f"container {request.container_index} in place"
+        return response
+
+    def on_suction(self, request, response):
+        with self.lock:
+            suction = self.cell.suction
+            if request.data:
+                held = suction.activate()
+                response.success = held is not None
+                response.message = f"holding box {held}" if held is not None else "no box at the cup"
+            else:
+                released = suction.deactivate()
+                response.success, response.message = True, f"released box {released}"
+        return response
+
+    # ---- arm -------------------------------------------------------------------------------------------
+    def on_execute(self, goal_handle):
+        trajectory = goal_handle.request.trajectory
+        times = np.array([pt.time_from_start.sec + pt.time_from_start.nanosec * 1e-9 for pt in trajectory.points])
+        positions = np.array([pt.positions for pt in trajectory.points], float).reshape(-1, 6)
+        result = ExecuteTrajectory.Result()
+        if len(times) == 0 or list(trajectory.joint_names) not in ([], list(JOINT_NAMES)):
+            goal_handle.abort()
+            result.message = "empty trajectory or joint names other than the UR5e's"
+            return result
+        intended = goal_handle.request.intended_box
+        pieces = teleport.chunks(times, positions, self.get_parameter("chunk_s").value)
+        collisions: dict[str, None] = {}
+        for k, piece in enumerate(pieces):
+            if goal_handle.is_cancel_requested:
+                goal_handle.canceled()
+                result.message = f"canceled after {k} of {len(pieces)} pieces"
+                result.collisions = list(collisions)
+                return result
+            with self.lock:
+                robot, suction, scene = self.cell.robot, self.cell.suction, self.cell.scene
+                intended_body = scene.box_bodies[intended] if 0 <= intended < len(scene.box_bodies) else None
+                report = robot.execute(piece, held_body=suction.held_body, intended_body=intended_body)
+            collisions.update({f"{c.what} with {c.other}": None for c in report.collisions})
+            result.max_tracking_error_rad = max(result.max_tracking_error_rad, report.max_tracking_error_rad)
+            goal_handle.publish_feedback(ExecuteTrajectory.Feedback(progress=(k + 1) / len(pieces)))
+        goal_handle.succeed()
+        result.success, result.collisions = True, list(collisions)
+        result.message = "done" if not collisions else f"done with {len(collisions)} collisions"
+        return result
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = SimNode()
+    if node.get_parameter("autostart").value:
+        node.trigger_configure()
+        node.trigger_activate()
+    try:
+        rclpy.spin(node, executor=MultiThreadedExecutor(num_threads=4))
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node.cell is not None:
+            node.cell.close()
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,88 @@
+"""The ``--motion teleport`` shortcut and the bookkeeping of the sim node, without ROS.
+
+A perceived box frame need not be the simulator's: perception orders a box's axes by what it sees. To put
+the simulator's box where a plan puts the perceived one, the relative rotation of the two frames at the pick
+is snapped to the nearest signed permutation (box frames differ by one) and applied at the place.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from tapnet_sim.frames import matrix_from_pose
+from tapnet_sim.robot import JointTrajectory
+
+SOURCE, ELSEWHERE = -1, -2
+"""Ground-truth locations besides a container index."""
+MATCH_RADIUS_M = 0.06
+"""A perceived box centre must lie this close to a simulator box centre to be taken for it."""
+STORAGE_ORIGIN_M = np.array([4.0, 0.0, 0.3])
+"""Where boxes of swapped-out containers are kept, far outside every camera's view (world, m)."""
+
+
+def snap_rotation(rotation: np.ndarray) -> np.ndarray:
+    """The signed permutation matrix nearest (3, 3) ``rotation`` (greedy on the largest entries), det +1."""
+    out = np.zeros((3, 3))
+    free = np.abs(np.asarray(rotation, float))
+    for _ in range(3):
+        r, c = np.unravel_index(np.argmax(free), free.shape)
+        out[r, c] = np.sign(rotation[r, c]) or 1.0
+        free[r, :], free[:, c] = -1.0, -1.0
+    if np.linalg.det(out) < 0:
+        out[:, 2] *= -1.0
+    return out
+
+
+def nearest_box(centres: np.ndarray, candidates: list[int], position: np.ndarray) -> int:
+    """Id among ``candidates`` whose centre ``centres[id]`` (3,) is nearest ``position``; -1 beyond MATCH_RADIUS_M."""
+    if not candidates:
+        return -1
+    distances = [float(np.linalg.norm(centres[i] - position)) for i in candidates]
+    best = int(np.argmin(distances))
+    return candidates[best] if distances[best] <= MATCH_RADIUS_M else -1
+
+
+def teleport_target(world_T_sim: np.ndarray, world_T_perceived: np.ndarray, world_T_perceived_placed: np.ndarray,
+                    sim_size_m: np.ndarray, perceived_size_m: np.ndarray, clearance_m: float = 0.001) -> np.ndarray:
+    """(4, 4) pose to put the simulator's box at so that it rests where the plan puts the perceived box.
+
+    The box is centred on the planned centre and lifted so that its true bottom is ``clearance_m`` above
+    the planned bottom (the perceived and true heights may differ).
+    """
+    perceived_R_sim = snap_rotation(world_T_perceived[:3, :3].T @ world_T_sim[:3, :3])
+    target = np.eye(4)
+    target[:3, :3] = world_T_perceived_placed[:3, :3] @ perceived_R_sim
+    target[:3, 3] = world_T_perceived_placed[:3, 3]
+    true_half_z = float(np.abs(target[2, :3]) @ (np.asarray(sim_size_m) / 2))
+    planned_half_z = float(np.abs(world_T_perceived_placed[2, :3]) @ (np.asarray(perceived_size_m) / 2))
+    target[2, 3] += true_half_z - planned_half_z + clearance_m
+    return target
+
+
+def storage_pose(slot: int) -> np.ndarray:
+    """(4, 4) pose of storage slot ``slot`` on the floor far from the cell (one box a 0.5 m cell)."""
+    return matrix_from_pose(STORAGE_ORIGIN_M + [0.5 * (slot % 20), 0.5 * (slot // 20), 0.0], [0, 0, 0, 1])
+
+
+def chunks(times_s: np.ndarray, positions_rad: np.ndarray, chunk_s: float) -> list[JointTrajectory]:
+    """Split a joint trajectory into consecutive pieces about ``chunk_s`` long that share their end points,
+    so that execution can be cancelled and reported between them."""
+    times_s, positions_rad = np.asarray(times_s, float), np.asarray(positions_rad, float)
+    if len(times_s) < 2:
+        return [JointTrajectory(times_s - times_s[0], positions_rad)]
+    bounds = [0]
+    for k in range(1, len(times_s)):
+        if times_s[k] - times_s[bounds[-1]] >= chunk_s or k == len(times_s) - 1:
+            bounds.append(k)
+    return [JointTrajectory(times_s[a:b + 1] - times_s[a], positions_rad[a:b + 1]) for a, b in zip(bounds, bounds[1:])]
+
+
+def location_of(centre: np.ndarray, source_lo: np.ndarray, source_hi: np.ndarray, table_z: float,
+                in_container: bool, open_container: int, shipped: int | None) -> int:
+    """Ground-truth location code of a box: its container when shipped or inside the open one, the source
+    when its centre is over the source area and above the table, else ELSEWHERE."""
+    if shipped is not None:
+        return shipped
+    if in_container:
+        return open_container
+    over_source = np.all(centre[:2] >= source_lo - 0.02) and np.all(centre[:2] <= source_hi + 0.02)
+    return SOURCE if over_source and centre[2] > table_z else ELSEWHERE

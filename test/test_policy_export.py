@@ -1,0 +1,115 @@
+"""Export of the actor, the loader's errors, and the ``tapnet++`` policies in the benchmark."""
+import json
+
+import pytest
+import torch
+
+from tapnet_policy.bench import run_benchmark
+from tapnet_policy.env import EnvConfig, TapEnv
+from tapnet_policy.export import META_FILE, export_actor, read_manifest
+from tapnet_policy.features import collate
+from tapnet_policy.instances import make_instances
+from tapnet_policy.learned import NetworkPolicy, argmax_pair
+from tapnet_policy.network import Actor, NetworkConfig, TapNetPP
+from tapnet_policy.policies import make_policy, shipped_model
+from tapnet_policy.policy_io import ModelFileError, load_policy
+from tapnet_policy.settings import Target
+
+from test_policy_network import seeded_states
+
+torch.set_num_threads(1)
+SETTING = {"setting": {"source": "rand", "target": "multi-last", "boxes": 12}}
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    """An untrained network and its export (``models/tapnet-pp-test.pt`` in a temporary folder)."""
+    torch.manual_seed(3)
+    net = TapNetPP(NetworkConfig()).eval()
+    path = tmp_path_factory.mktemp("models") / "tapnet-pp-test.pt"
+    export_actor(net, str(path), SETTING)
+    return net, path
+
+
+def test_export__scripted_actor_picks_the_eager_action_on_100_states(exported):
+    net, path = exported
+    loaded, eager = load_policy(str(path)), Actor(net)
+    states = seeded_states(100, n_boxes=12, seed=5)
+    assert [argmax_pair(loaded, f) for f in states] == [argmax_pair(eager, f) for f in states]
+    x = collate(states[:10])
+    with torch.no_grad():
+        torch.testing.assert_close(loaded(**x), eager(**x))
+
+
+def test_export__manifest_lists_the_model_with_its_layout(exported):
+    _, path = exported
+    entry = read_manifest(str(path.parent / "manifest.json"))["models"]["tapnet-pp-test.pt"]
+    assert entry["layout_version"] == 1 and entry["setting"]["target"] == "multi-last"
+    assert load_policy(str(path)).meta == entry
+
+
+def test_load_policy__missing_file_is_named(tmp_path):
+    with pytest.raises(ModelFileError, match="no such model file"):
+        load_policy(str(tmp_path / "absent.pt"))
+
+
+def test_load_policy__corrupt_file_is_refused(tmp_path):
+    path = tmp_path / "corrupt.pt"
+    path.write_bytes(b"not a zip archive at all")
+    with pytest.raises(ModelFileError, match="not a readable TAP-Net\\+\\+ model file"):
+        load_policy(str(path))
+
+
+def test_load_policy__other_layout_is_refused(exported, tmp_path):
+    net, _ = exported
+    path = tmp_path / "old.pt"
+    torch.jit.script(Actor(net)).save(str(path), _extra_files={META_FILE: json.dumps({"layout_version": 0})})
+    with pytest.raises(ModelFileError, match="observation layout 0"):
+        load_policy(str(path))
+
+
+def test_load_policy__file_without_metadata_is_refused(exported, tmp_path):
+    net, _ = exported
+    path = tmp_path / "bare.pt"
+    torch.jit.script(Actor(net)).save(str(path))
+    with pytest.raises(ModelFileError, match="no tapnet.json metadata"):
+        load_policy(str(path))
+
+
+def test_make_policy__tapnet_pp_file_runs_in_the_benchmark(exported):
+    _, path = exported
+    doc = run_benchmark(make_instances("rand", 2, 12, 0), make_policy(f"tapnet++:{path}"),
+                        EnvConfig(target=Target.MULTI_LAST), progress=False)
+    assert [r["packed"] for r in doc["instances"]] == [12, 12]
+    assert all(0 < r["C"] <= 1 and r["N_t"] >= 1 for r in doc["instances"])
+
+
+def test_make_policy__plain_tapnet_pp_picks_the_manifest_model_of_the_setting(exported):
+    _, path = exported
+    assert shipped_model("rand", Target.MULTI_LAST, str(path.parent)) == str(path)
+    with pytest.raises(ValueError, match="no shipped tapnet\\+\\+ model for rand single"):
+        shipped_model("rand", Target.SINGLE, str(path.parent))
+    with pytest.raises(ValueError, match="needs the source and target"):
+        make_policy("tapnet++")
+
+
+def test_network_policy__state_without_valid_pair_raises_no_feasible_placement(exported):
+    net, _ = exported
+    env = TapEnv()
+    env.reset(make_instances("rand", 1, 5, 0)[0])
+    env.observation.valid[:] = False
+    with pytest.raises(ValueError, match="no feasible placement"):
+        NetworkPolicy(Actor(net), "tapnet++").select(env)
+
+
+def test_search__never_ends_worse_than_argmax_and_k1_is_argmax(exported):
+    _, path = exported
+    instances, config = make_instances("rand", 2, 8, 1), EnvConfig(target=Target.MULTI_LAST)
+    runs = {spec: run_benchmark(instances, make_policy(spec), config, progress=False)["instances"]
+            for spec in (f"tapnet++:{path}", f"tapnet++-search:{path}@1", f"tapnet++-search:{path}@3")}
+    plain, k1, k3 = runs.values()
+    assert k1 == plain
+    assert all((-s["N_t"], s["C"]) >= (-a["N_t"], a["C"]) for s, a in zip(k3, plain))
+    assert make_policy(f"tapnet++-search:{path}@3").k == 3
+    with pytest.raises(ValueError, match="is not a whole number"):
+        make_policy(f"tapnet++-search:{path}@many")

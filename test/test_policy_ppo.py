@@ -1,0 +1,79 @@
+"""The PPO trainer: advantage estimation, the environment pool's reward, and a tiny end-to-end run."""
+import csv
+
+import numpy as np
+import torch
+
+from tapnet_policy import ppo
+from tapnet_policy.baselines import RandomPolicy
+from tapnet_policy.env import EnvConfig, TapEnv
+from tapnet_policy.env_pool import EnvPool
+from tapnet_policy.policy_io import load_policy
+from tapnet_policy.settings import Target
+
+torch.set_num_threads(1)
+
+
+def test_gae__hand_computed_advantages_and_returns():
+    rewards = torch.tensor([[0.1], [0.2], [0.3]])
+    values = torch.tensor([[0.5], [0.4], [0.2]])
+    dones = torch.tensor([[0.0], [1.0], [0.0]])
+    advantages, returns = ppo.gae(rewards, values, dones, torch.tensor([0.7]), gamma=1.0, lam=0.5)
+    torch.testing.assert_close(advantages.flatten(), torch.tensor([-0.1, -0.2, 0.8]))
+    torch.testing.assert_close(returns.flatten(), torch.tensor([0.4, 0.2, 1.0]))
+
+
+def _random_actions(pool_feats, rng):
+    actions = []
+    for f in pool_feats:
+        rows, ks = np.nonzero(f.valid)
+        pick = rng.integers(len(rows))
+        actions.append(f.env_action(rows[pick], ks[pick]))
+    return actions
+
+
+def test_env_pool__episode_rewards_sum_to_the_final_compactness():
+    pool = EnvPool("rand", 10, EnvConfig(target=Target.MULTI_LAST), num_envs=3, num_workers=0, seed=2)
+    feats, rng = pool.reset(), np.random.default_rng(0)
+    sums, finals = np.zeros(3), []
+    while len(finals) < 6:
+        transitions = pool.step(_random_actions(feats, rng))
+        for e, t in enumerate(transitions):
+            sums[e] += t.reward
+            if t.done:
+                finals.append((sums[e], t.final[0]))
+                sums[e] = 0.0
+        feats = [t.features for t in transitions]
+    total, final = np.array(finals).T
+    np.testing.assert_allclose(total, final, atol=1e-9)
+    assert np.all((final > 0.2) & (final <= 1.0))
+
+
+def test_env_pool__a_worker_process_steps_the_same_episodes_as_the_trainer_process():
+    config = EnvConfig(target=Target.SINGLE)
+    local = EnvPool("rand", 8, config, num_envs=2, num_workers=0, seed=4)
+    remote = EnvPool("rand", 8, config, num_envs=2, num_workers=1, seed=4)
+    try:
+        a, b = local.reset(), remote.reset()
+        for _ in range(3):
+            np.testing.assert_array_equal(a[1].boxes, b[1].boxes)
+            actions = _random_actions(a, np.random.default_rng(1))
+            a = [t.features for t in local.step(actions)]
+            b = [t.features for t in remote.step(actions)]
+    finally:
+        remote.close()
+
+
+def test_tapnet_train__smoke_run_writes_checkpoint_log_curve_and_export_then_resumes(tmp_path):
+    run, model = tmp_path / "run", tmp_path / "models" / "m.pt"
+    common = ["--setting", "rand-multi-last", "--boxes", "8", "--num-envs", "4", "--rollout-steps", "8",
+              "--minibatch-size", "16", "--num-workers", "0", "--eval-every", "2",
+              "--eval-instances", "2", "--run-dir", str(run), "--minutes", "2"]
+    assert ppo.main(common + ["--max-updates", "2", "--bc-minutes", "0.05", "--export", str(model)]) == 0
+    assert {p.name for p in run.iterdir()} == {"checkpoint.pt", "best.pt", "log.csv", "curve.png"}
+    assert load_policy(str(model)).meta["ppo_updates"] == 2
+    assert ppo.main(common + ["--max-updates", "3", "--resume"]) == 0
+    with open(run / "log.csv", newline="") as f:
+        rows = [r for r in csv.DictReader(f) if r["phase"] == "ppo"]
+    assert [int(r["update"]) for r in rows] == [1, 2, 3]
+    assert rows[1]["val_C"] and float(rows[1]["val_C"]) > 0

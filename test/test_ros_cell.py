@@ -1,0 +1,166 @@
+"""The real node graph end to end (``tapnet-cell``) in a loopback-only namespace: an episode in truth
+perception and teleport motion with the policy node killed mid-episode and restarted, read back from its
+bag; a short soak; GetNextPick refusing a malformed request; the recorder surviving SIGINT.
+"""
+from __future__ import annotations
+
+import importlib.util
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import ros_support  # noqa: E402
+
+BOXES = 4
+
+
+@pytest.fixture(scope="module")
+def cell_run(tmp_path_factory):
+    """summary.json of a 2-episode run whose policy node is SIGKILLed after the 2nd placement."""
+    if importlib.util.find_spec("tapnet_interfaces") is None:
+        pytest.skip("tapnet_interfaces is not built: run `.venv/bin/python tools/ros_setup.py`")
+    ros_support.require_loopback_namespace()
+    out = tmp_path_factory.mktemp("cell")
+    done = ros_support.run_in_loopback(
+        [sys.executable, "-m", "tapnet_policy.nodes.launch_cell", "--soak", "2", "--boxes", str(BOXES), "--seed", "3",
+         "--perception", "truth", "--motion", "teleport", "--fault", "kill-policy@2", "--out", str(out),
+         "--timeout", "150"], timeout_s=170, ROS_LOG_DIR=str(out / "ros_log"))
+    assert done.returncode == 0, f"{done.stdout[-3000:]}\n{done.stderr[-3000:]}"
+    return out, json.loads((out / "summary.json").read_text())
+
+
+def test_ros_cell__episodes_pack_every_box_once_despite_a_policy_restart(cell_run):
+    _, summary = cell_run
+    assert summary["restarts"]["policy"] == 1
+    assert [e["status"] for e in summary["episodes"]] == ["done", "done"]
+    for episode in summary["episodes"]:
+        # a box that tumbled out of the source area while dropping is out of reach ('dropped')
+        assert episode["total"] == BOXES and episode["packed"] == BOXES - episode["dropped"] >= BOXES - 1
+        assert episode["packed_in_truth"] == episode["packed"] and episode["left_in_source"] == 0
+        assert 0.0 < episode["C"] <= 1.0 and episode["N_t"] >= 1
+    assert summary["modes"]["perception"] == "truth" and summary["modes"]["motion"] == "teleport"
+    assert set(summary["memory_mb"]["growth"]) >= {"sim", "policy", "recorder"}
+
+
+def test_ros_cell__bag_reads_back_with_types_counts_and_contents(cell_run):
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+
+    out, summary = cell_run
+    packed = [e["packed"] for e in summary["episodes"]]
+    with Reader(out / "bag") as reader:
+        types = {c.topic: c.msgtype for c in reader.connections}
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        assert types["cell_state"] == "tapnet_interfaces/msg/CellState"
+        assert types["source_camera/depth/image_raw"] == "sensor_msgs/msg/Image"
+        # one chosen pick per packed box at least (a box that tumbled out while dropping is never picked)
+        assert counts["source_scene"] >= BOXES and counts["chosen_pick/markers"] >= sum(packed)
+        store = get_typestore(Stores.ROS2_JAZZY)
+        for c in reader.connections:
+            store.register(get_types_from_msg(c.msgdef.data, c.msgtype))
+        last = None
+        for connection, _, raw in reader.messages([c for c in reader.connections if c.topic == "cell_state"]):
+            last = store.deserialize_cdr(raw, connection.msgtype)
+        latched = [c for c in reader.connections if c.topic == "cell_state"][0].ext.offered_qos_profiles[0]
+    assert last.done and last.episode == 1 and len(last.placements) == packed[-1]
+    assert latched.durability.name == "TRANSIENT_LOCAL"
+
+
+def test_ros_cell__png_per_episode(cell_run):
+    out, summary = cell_run
+    assert all(Path(e["png"]).stat().st_size > 1000 for e in summary["episodes"])
+
+
+@pytest.fixture(scope="module")
+def probe(tmp_path_factory):
+    if importlib.util.find_spec("tapnet_interfaces") is None:
+        pytest.skip("tapnet_interfaces is not built")
+    ros_support.require_loopback_namespace()
+    out = tmp_path_factory.mktemp("probe")
+    done = ros_support.run_in_loopback([sys.executable, __file__, "probe", str(out)], timeout_s=90,
+                                       ROS_LOG_DIR=str(out / "ros_log"))
+    lines = [l for l in done.stdout.splitlines() if l.startswith("PROBE ")]
+    assert done.returncode == 0 and lines, f"{done.stdout[-3000:]}\n{done.stderr[-3000:]}"
+    return out, json.loads(lines[-1][6:])
+
+
+def test_ros_cell__get_next_pick_plans_a_box_of_the_scene(probe):
+    _, seen = probe
+    assert seen["ok"]["status"] == 0 and seen["ok"]["box_id"] in (0, 1, 2)
+    assert all(0 <= c for c in seen["ok"]["slot_corner"]) and seen["ok"]["slot_corner"][2] == 0
+
+
+@pytest.mark.parametrize("case, status", [("stale", 2), ("unknown_box", 3), ("bad_size", 3)])
+def test_ros_cell__malformed_or_stale_requests_get_an_error_status(probe, case, status):
+    _, seen = probe
+    assert seen[case]["status"] == status and seen[case]["message"]
+
+
+def test_ros_cell__recorder_bag_is_readable_after_sigint(probe):
+    from rosbags.rosbag2 import Reader
+
+    out, seen = probe
+    with Reader(out / "bag") as reader:
+        assert {c.topic: c.msgcount for c in reader.connections}["cell_state"] == 1
+    assert seen["recorder_exit"] == 0
+
+
+def probe_main(out: str) -> None:
+    """Policy and recorder nodes beside a stand-in cell publishing a 3-box scene; ask, then SIGINT the recorder."""
+    import signal
+
+    import numpy as np
+    import rclpy
+    from tapnet_interfaces.msg import CellState, SourceScene
+    from tapnet_interfaces.srv import GetNextPick
+    from tapnet_perception.nodes.convert import LATCHED, detected_box
+
+    env = ros_support.ros_env()
+    policy = subprocess.Popen([sys.executable, "-m", "tapnet_policy.nodes.policy_node"], env=env)
+    recorder = subprocess.Popen([sys.executable, "-m", "tapnet_policy.nodes.recorder_node", "--ros-args", "-p",
+                                 f"path:={out}/bag"], env=env)
+    rclpy.init()
+    node = rclpy.create_node("probe")
+    try:
+        scene = SourceScene(sequence=1)
+        for i in range(3):
+            pose = np.eye(4)
+            pose[:3, 3] = (0.15 * i - 0.15, -0.47, 0.75 + 0.04)
+            scene.boxes.append(detected_box(i, (0.12, 0.1, 0.08), pose))
+        node.create_publisher(SourceScene, "source_scene", LATCHED).publish(scene)
+        node.create_publisher(CellState, "cell_state", LATCHED).publish(CellState(status="running"))
+        client = node.create_client(GetNextPick, "get_next_pick")
+        assert client.wait_for_service(timeout_sec=60)
+        time.sleep(1.0)
+
+        def ask(**fields):
+            request = GetNextPick.Request(scene_sequence=fields.pop("sequence", 1), **fields)
+            future = client.call_async(request)
+            rclpy.spin_until_future_complete(node, future, timeout_sec=20)
+            r = future.result()
+            return {"status": r.status, "message": r.message, "box_id": r.plan.box_id,
+                    "slot_corner": [int(v) for v in r.plan.slot_corner]}
+
+        seen = {"ok": ask(), "stale": ask(sequence=7), "unknown_box": ask(only_box_id=42)}
+        bad = GetNextPick.Request(scene_sequence=1, only_box_id=1)
+        future = client.call_async(bad)
+        rclpy.spin_until_future_complete(node, future, timeout_sec=20)
+        seen["bad_size"] = {"status": future.result().status, "message": future.result().message}
+        time.sleep(0.5)
+        recorder.send_signal(signal.SIGINT)
+        seen["recorder_exit"] = recorder.wait(timeout=20)
+        print("PROBE " + json.dumps(seen), flush=True)
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+        policy.send_signal(signal.SIGINT)
+        policy.wait(timeout=20)
+
+
+if __name__ == "__main__" and sys.argv[1] == "probe":
+    probe_main(sys.argv[2])
