@@ -7,6 +7,7 @@ import torch
 from tapnet_policy.bench import run_benchmark
 from tapnet_policy.env import EnvConfig, TapEnv
 from tapnet_policy.export import META_FILE, export_actor, read_manifest
+from tapnet_policy.export import main as export_main
 from tapnet_policy.features import collate
 from tapnet_policy.instances import make_instances
 from tapnet_policy.learned import NetworkPolicy, argmax_pair
@@ -45,7 +46,7 @@ def test_export__manifest_lists_the_model_with_its_layout(exported):
     _, path = exported
     entry = read_manifest(str(path.parent / "manifest.json"))["models"]["tapnet-pp-test.pt"]
     assert entry["layout_version"] == 1 and entry["setting"]["target"] == "multi-last"
-    assert load_policy(str(path)).meta == entry
+    assert load_policy(str(path)).meta.items() <= entry.items()
 
 
 def test_load_policy__missing_file_is_named(tmp_path):
@@ -113,3 +114,12 @@ def test_search__never_ends_worse_than_argmax_and_k1_is_argmax(exported):
     assert make_policy(f"tapnet++-search:{path}@3").k == 3
     with pytest.raises(ValueError, match="is not a whole number"):
         make_policy(f"tapnet++-search:{path}@many")
+
+
+def test_export_main__benchmarks_the_model_into_its_manifest_entry(exported, capsys):
+    _, path = exported
+    assert export_main([str(path), "--count", "1"]) == 0
+    entry = read_manifest(str(path.parent / "manifest.json"))["models"]["tapnet-pp-test.pt"]
+    assert entry["benchmark"]["instances"] == "make_instances('rand', 1, 12, seed=0)"
+    assert entry["benchmark"]["summary"]["packed"]["mean"] == 12.0
+    assert entry["layout_version"] == 1

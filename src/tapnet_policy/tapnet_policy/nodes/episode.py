@@ -11,7 +11,7 @@ import numpy as np
 
 from ..metrics import episode_metrics
 from ..render import render_containers
-from .decision import placements_by_container
+from ..decision import placements_by_container
 
 
 def episode_result(records, containers_opened: int, container_size, true_sizes_units: np.ndarray,

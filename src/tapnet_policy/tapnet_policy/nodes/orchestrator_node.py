@@ -26,7 +26,7 @@ from tapnet_perception.nodes.convert import LATCHED, box_arrays, stamp_ns
 
 from ..settings import Target
 from . import episode
-from .decision import sizes_in_units
+from ..decision import sizes_in_units
 
 Response = GetNextPick.Response
 EVENT = "CELL_EVENT "

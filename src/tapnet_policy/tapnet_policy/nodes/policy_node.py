@@ -24,7 +24,7 @@ from visualization_msgs.msg import MarkerArray
 from ..env import EnvConfig, TapEnv
 from ..policies import make_policy
 from ..settings import Target
-from . import decision
+from .. import decision
 
 Response = GetNextPick.Response
 

@@ -15,8 +15,8 @@ import numpy as np
 from tapnet_perception.boxes import N_STATES, oriented_axes
 from tapnet_perception.precedence import Precedence
 
-from ..container import Placement
-from ..env import TapEnv
+from .container import Placement
+from .env import TapEnv
 
 MIN_FACE_NORMAL_Z = -0.05
 """A face whose outward normal points lower than this cannot be grasped (the cup would come from below);
@@ -47,9 +47,18 @@ class Decision:
     """The policy's score of the pair, when it has one; else 0."""
 
 
+SIZE_TOLERANCE_M = 0.0005
+"""Perceived extents this close above a whole unit still round down (perception's own noise)."""
+
+
 def sizes_in_units(sizes_m: np.ndarray, metres_per_unit: float) -> np.ndarray:
-    """Perceived extents (n, 3) m to whole grid units (n, 3) int64, at least one unit."""
-    return np.maximum(np.rint(np.asarray(sizes_m, float) / metres_per_unit), 1).astype(np.int64).reshape(-1, 3)
+    """Perceived extents (n, 3) m to whole grid units (n, 3) int64, rounded up, at least one unit.
+
+    Rounding up keeps a box inside the space the packing core gives it: a box planned a unit too small
+    would press against its neighbours in the container.
+    """
+    units = np.ceil((np.asarray(sizes_m, float) - SIZE_TOLERANCE_M) / metres_per_unit)
+    return np.maximum(units, 1).astype(np.int64).reshape(-1, 3)
 
 
 def graspable_faces(prec: Precedence, world_T_boxes: np.ndarray) -> np.ndarray:
