@@ -78,3 +78,28 @@ def test_ik__unreachable_pose_fails_with_reason(kin):
     result = kin.ik(base_T_tcp, np.zeros(6))
     assert isinstance(result, IkFailure)
     assert "out of reach" in result.reason
+
+
+def test_branch__elbow_up_has_the_elbow_above_the_shoulder_wrist_line(kin):
+    base_T_tcp = np.eye(4)
+    base_T_tcp[:3, :3] = np.diag([1.0, -1.0, -1.0])  # tool pointing down
+    base_T_tcp[:3, 3] = (0.1, -0.5, -0.1)
+    solutions = kin.ik_all(base_T_tcp, np.zeros(6))
+    assert len({kin.branch(q) for q in solutions}) == 8
+    for q in solutions:
+        pin.forwardKinematics(kin.model, kin.data, q)
+        shoulder, elbow, wrist = (kin.data.oMi[j].translation for j in (2, 3, 4))
+        along = np.linalg.norm(elbow[:2] - shoulder[:2]) / np.linalg.norm(wrist[:2] - shoulder[:2])
+        line_z = shoulder[2] + along * (wrist[2] - shoulder[2])
+        assert kin.branch(q)[1] == (1 if elbow[2] > line_z else -1)
+
+
+def test_ik_branch__returns_the_solution_on_the_asked_branch(kin):
+    rng = np.random.default_rng(3)
+    for q_true in random_q(rng, kin, 20):
+        base_T_tcp = kin.fk(q_true)
+        branch = kin.branch(q_true)
+        q = kin.ik_branch(base_T_tcp, branch, rng.uniform(kin.lower, kin.upper))
+        assert not isinstance(q, IkFailure)
+        assert kin.branch(q) == branch
+        np.testing.assert_allclose(kin.fk(q), base_T_tcp, atol=1e-5)

@@ -7,7 +7,7 @@ import pytest
 
 from tapnet_motion.bench import main as bench_main
 from tapnet_motion.cell import translation
-from tapnet_motion.collision import CollisionChecker, Obstacle
+from tapnet_motion.collision import ARM_REACH_M, CollisionChecker, Obstacle
 from tapnet_motion.planner import MotionPlanner, PickPlacePlan, PlanFailure, SceneBox
 
 TARGET = SceneBox(0, translation(0.0, -0.5, 0.80), np.array([0.12, 0.10, 0.10]))
@@ -53,12 +53,11 @@ def test_plan_pick_place__unreachable_pick_fails_with_ik_reason(planner, q_home)
     assert result.reason.startswith("no IK") and "out of reach" in result.reason
 
 
-def test_plan_pick_place__slab_over_the_target_blocks_the_approach(planner, q_home):
+def test_plan_pick_place__slab_over_the_target_blocks_the_arm_at_the_pick_pose(planner, q_home):
     shelf = SceneBox(1, translation(0.0, -0.5, 1.05), np.array([0.30, 0.30, 0.02]))
     result = planner.plan_pick_place([TARGET, shelf], 0, 4, 1, SLOT_CORNER, SLOT_EXTENT, q_home)
     assert isinstance(result, PlanFailure)
-    assert result.reason.startswith("collision of") and "with box 1 at " in result.reason
-    assert "(approach)" in result.reason
+    assert result.reason.startswith("collision of") and "with box 1 at the pose (pick)" in result.reason
 
 
 def test_check_line__batched_fk_matches_pinocchio_geometry(planner):
@@ -94,3 +93,52 @@ def test_bench_main__writes_summary(tmp_path):
     assert summary["picks"] == 3
     assert 0.0 <= summary["success_rate"] <= 1.0
     assert set(summary) >= {"success_rate", "plan_ms_median", "cycle_s_median", "collisions"}
+
+
+def test_arm_reach__bounds_every_collision_part_beyond_each_joint(planner):
+    checker, kin = planner.checker, planner.kin
+    world_T_base = np.asarray(planner.layout.world_T_base)
+    for q in np.random.default_rng(4).uniform(-np.pi, np.pi, (100, 6)):
+        poses = checker.world_T_parts(q)[0]
+        pin.forwardKinematics(kin.model, kin.data, q)
+        for j in range(6):
+            world_T_joint = world_T_base @ kin.data.oMi[j + 1].homogeneous
+            axis, origin = world_T_joint[:3, 2], world_T_joint[:3, 3]
+            for k in np.flatnonzero(checker._part_joint > j):
+                r = poses[k, :3, :3] @ checker.local_centres[k] + poses[k, :3, 3] - origin
+                assert np.linalg.norm(r - (r @ axis) * axis) + checker.radii[k] <= ARM_REACH_M[j]
+
+
+def test_check_line__ignored_neighbour_is_not_a_collision_of_the_held_box(planner):
+    checker: CollisionChecker = planner.checker
+    q = np.array([-0.3, -1.6, 1.8, -1.77, -1.571, 0.0])
+    base_T_tcp = planner.kin.fk(q)
+    tcp_T_box = translation(0.0, 0.0, 0.05)
+    held = (tcp_T_box, np.array([0.1, 0.1, 0.1]))
+    world_T_box = np.asarray(planner.layout.world_T_base) @ base_T_tcp @ tcp_T_box
+    beside = Obstacle("beside", translation(*(world_T_box[:3, 3] + [0.099, 0, 0])), np.array([0.1, 0.3, 0.3]))
+    assert checker.held_contacts(q, [beside], held) == frozenset({"beside"})
+    up = planner.kin.ik(base_T_tcp @ translation(0, 0, -0.1), q)
+    assert checker.check_line(q, up, [beside], held, ignored=frozenset({"beside"})) is None
+    assert checker.check_line(q, up, [beside], held).parts == ("held box", "beside")
+
+
+def test_plan_pick_place__whole_chain_stays_on_one_ik_branch_and_rises_straight(planner, q_home):
+    neighbour = SceneBox(1, translation(0.112, -0.5, 0.80), np.array([0.10, 0.10, 0.10]))
+    plan = planner.plan_pick_place([TARGET, neighbour], 0, 4, 1, SLOT_CORNER, SLOT_EXTENT, q_home)
+    assert isinstance(plan, PickPlacePlan), plan
+    after_approach = [seg for seg in plan.segments if seg.name != "approach"]
+    assert len({planner.kin.branch(seg.q_end) for seg in after_approach}) == 1
+    world_T_base = np.asarray(planner.layout.world_T_base)
+    lift = [world_T_base @ planner.kin.fk(seg.q_end) for seg in plan.segments if seg.name in ("lift", "raise")]
+    np.testing.assert_allclose([T[:2, 3] for T in lift], [plan.world_T_tool_pick[:2, 3]] * len(lift), atol=1e-6)
+    assert lift[-1][2, 3] > plan.world_T_tool_pick[2, 3] + 0.1
+
+
+def test_plan_pick_place__blocked_place_pose_is_reported_as_such(planner, q_home):
+    # A flat box on the container floor against the wall nearest the robot: the forearm, reaching down
+    # 0.19 m below the rim to hold it there, meets that wall on every branch.
+    flat = SceneBox(0, translation(0.0, -0.5, 0.78), np.array([0.06, 0.06, 0.06]))
+    result = planner.plan_pick_place([flat], 0, 4, 1, np.zeros(3), np.full(3, 0.064), q_home)
+    assert isinstance(result, PlanFailure) and result.key_poses_blocked
+    assert "at the pose (place)" in result.reason

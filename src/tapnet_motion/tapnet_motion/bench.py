@@ -17,7 +17,9 @@ container floor. Pairs whose pick or place pose has no IK solution are redrawn.
 
     tapnet-motion-bench --picks 200 --seed 0 --out out/motion_bench.json [--no-sim]
 
-Writes JSON ``{"summary": {...}, "failures": {reason: count}}``.
+Writes JSON ``{"summary": {...}, "failures": {reason: count}}``. ``key_poses_blocked`` counts the picks whose
+pick or place pose itself has no collision-free IK on any branch (``PlanFailure.key_poses_blocked``: no
+path can help); ``success_rate_unblocked`` is the success rate over the others.
 """
 from __future__ import annotations
 
@@ -43,6 +45,9 @@ GAP_UNITS = 1
 the held box's swing stay clear of their neighbours."""
 TOLERANCE_MM, TOLERANCE_DEG = 2.0, 1.0
 """A placement succeeds when the box rests within this of its planned pose."""
+LIFT_OFF_M = 1e-3
+"""A held-box contact present when the vacuum seals and never deeper than this (m) is the box leaving the
+boxes it rested on or against, not a collision."""
 MAX_TILT_COS = np.cos(np.radians(30.0))
 """Boxes whose upward face tilts more than 30 degrees from level are not picked."""
 SAMPLE_HZ = 100.0
@@ -103,7 +108,7 @@ def run_planning(picks: int, seed: int, clutter: int = 3) -> dict:
     rng = np.random.default_rng(seed)
     planner = MotionPlanner()
     q_home = np.array(planner.layout.home_q)
-    plan_ms, cycle_s, failures, drawn = [], [], Counter(), 0
+    plan_ms, cycle_s, failures, drawn, blocked = [], [], Counter(), 0, 0
     while len(plan_ms) < picks:
         drawn += 1
         boxes = random_scene(rng, planner.layout, clutter)
@@ -116,10 +121,12 @@ def run_planning(picks: int, seed: int, clutter: int = 3) -> dict:
         plan_ms.append((time.perf_counter() - t0) * 1e3)
         if isinstance(result, PlanFailure):
             failures[_reason_kind(result.reason)] += 1
+            blocked += result.key_poses_blocked
         else:
             cycle_s.append(result.duration_s)
     summary = {"mode": "planning only", "picks": picks, "pairs_drawn": drawn,
-               "success_rate": len(cycle_s) / picks, **_timing(plan_ms, cycle_s),
+               "success_rate": len(cycle_s) / picks, "key_poses_blocked": blocked,
+               "success_rate_unblocked": len(cycle_s) / max(picks - blocked, 1), **_timing(plan_ms, cycle_s),
                "collisions": sum(n for reason, n in failures.items() if reason.startswith("collision"))}
     return {"summary": summary, "failures": dict(failures.most_common())}
 
@@ -148,8 +155,9 @@ class ContainerMap:
 
     def dbl_slot(self, heights: np.ndarray, footprint_units: np.ndarray, height_m: float):
         """Deepest-bottom-left slot min corner ``(x, y, z)`` in metres (container frame) of a box with a
-        ``footprint_units`` (2,) footprint: the lowest resting height, then the smallest x, then y; None
-        where it fits nowhere below the rim."""
+        ``footprint_units`` (2,) footprint: the lowest resting height, then the largest y (the container's
+        far side from the robot, so the arm never reaches over boxes already placed), then the smallest x;
+        None where it fits nowhere below the rim."""
         fx, fy = int(footprint_units[0]) + 2 * GAP_UNITS, int(footprint_units[1]) + 2 * GAP_UNITS
         X, Y = heights.shape
         if fx > X or fy > Y:
@@ -158,7 +166,8 @@ class ContainerMap:
         z = float(windows.min())
         if z + height_m > self.layout.container_size_m[2]:
             return None
-        x, y = np.argwhere(windows <= z + 1e-9)[0]
+        lowest = np.argwhere(windows <= z + 1e-9)
+        x, y = lowest[np.lexsort((lowest[:, 0], -lowest[:, 1]))[0]]
         return np.array([(x + GAP_UNITS) * UNIT_M, (y + GAP_UNITS) * UNIT_M, z])
 
 
@@ -223,7 +232,8 @@ def pick_and_place(cell, planner: MotionPlanner, boxes: list[SceneBox], box_id: 
 def _execute(cell, plan: PickPlacePlan, target_body: int) -> tuple[list, bool]:
     """Run the plan on the simulated arm, vacuum on at the grasp dwell and off at the release dwell.
 
-    Returns the collisions reported and whether the suction held the target box.
+    Returns the collisions reported (without the target's lift-off from its supports, ``LIFT_OFF_M``) and
+    whether the suction held the target box.
     """
     from tapnet_sim.robot import JointTrajectory  # the simulator only where the bench drives it
 
@@ -245,7 +255,8 @@ def _execute(cell, plan: PickPlacePlan, target_body: int) -> tuple[list, bool]:
             cell.suction.deactivate()
         else:
             report = cell.robot.execute(part, intended_body=target_body)
-        collisions += [f"{c.what} with {c.other} ({phase})" for c in report.collisions]
+        collisions += [f"{c.what} with {c.other} ({phase})" for c in report.collisions
+                       if not (phase == "holding" and c.first_time_s == 0.0 and c.max_penetration_m < LIFT_OFF_M)]
     return collisions, held_target
 
 
@@ -262,7 +273,7 @@ def run_sim(picks: int, seed: int) -> dict:
     container_map = ContainerMap(layout)
     rng = np.random.default_rng(seed)
     plan_ms, cycle_s, errors_mm, errors_deg, failures = [], [], [], [], Counter()
-    attempts, successes, collisions, scenes = 0, 0, 0, 0
+    attempts, successes, collisions, scenes, blocked = 0, 0, 0, 0, 0
     while attempts < picks:
         scenes += 1
         with Cell(config, prefer_egl=False) as cell:
@@ -278,6 +289,7 @@ def run_sim(picks: int, seed: int) -> dict:
                 plan_ms.append(ms)
                 if isinstance(plan, PlanFailure):
                     failures["plan: " + _reason_kind(plan.reason)] += 1
+                    blocked += plan.key_poses_blocked
                     skipped.add(box_id)
                     continue
                 cycle_s.append(plan.duration_s)
@@ -295,7 +307,8 @@ def run_sim(picks: int, seed: int) -> dict:
                     successes += 1
     summary = {"mode": "executed in simulation", "picks": attempts, "scenes": scenes,
                "success_rate": successes / max(attempts, 1),
-               "plan_success_rate": len(cycle_s) / max(attempts, 1),
+               "plan_success_rate": len(cycle_s) / max(attempts, 1), "key_poses_blocked": blocked,
+               "success_rate_unblocked": successes / max(attempts - blocked, 1),
                "placement_err_mm_p95": _percentile(errors_mm, 95), "placement_err_mm_max": _max(errors_mm),
                "placement_err_deg_p95": _percentile(errors_deg, 95), "placement_err_deg_max": _max(errors_deg),
                **_timing(plan_ms, cycle_s), "collisions": collisions}

@@ -7,7 +7,8 @@ container's floor and walls, the source boxes and those already packed.
 
 Sampling: segments are phase-synchronised, so each one is the straight joint line ``q0 + f (q1 - q0)``
 whatever its timing. It is checked at fractions ``f`` close enough that no point of the arm or the held
-box moves more than ``check_step_m`` between checks (bound: ``sum_j |dq_j| * REACH_M``). Between checks
+box moves more than ``check_step_m`` between checks (bound: ``sum_j |dq_j| * reach_j``, ``reach_j`` the
+farthest point beyond joint ``j`` from its axis, ``ARM_REACH_M`` plus the held box's diagonal). Between checks
 nothing is proven; obstacle sizes already carry the grasp's size margin.
 
 Speed: a bounding-sphere test per (moving part, obstacle) runs in numpy over all samples of a segment
@@ -24,8 +25,9 @@ import pinocchio as pin
 
 from .kinematics import Ur5eKinematics
 
-REACH_M = 1.3
-"""Upper bound on the distance of any arm or held-box point from any joint axis, metres."""
+ARM_REACH_M = np.array([1.1, 1.1, 0.75, 0.4, 0.3, 0.1])
+"""Upper bound on the distance of any point of the arm and tool beyond joint ``j`` from that joint's axis,
+metres; a held box adds its diagonal (its points lie within that of the TCP)."""
 
 # Pairs of robot parts that can touch each other; adjacent links always touch through their joint.
 _SELF_PAIRS = (("tool", "base_link_inertia_0"), ("tool", "shoulder_link_0"), ("tool", "upper_arm_link_0"),
@@ -105,6 +107,7 @@ class CollisionChecker:
         self.self_pairs = np.array([(self.names.index(a), self.names.index(b)) for a, b in _SELF_PAIRS])
         self.held_partners = np.array([self.names.index(n) for n in _HELD_PAIRS])
         self._request = coal.DistanceRequest()
+        self._prepared_cache: dict[tuple, _PreparedObstacles] = {}
 
     def world_T_parts(self, q: np.ndarray) -> np.ndarray:
         """``(n, n_parts, 4, 4)`` world poses of the robot collision parts (last: the tool) at ``q`` (n, 6).
@@ -124,17 +127,36 @@ class CollisionChecker:
         return joint_poses[:, self._part_joint] @ self._joint_T_part
     def check_line(self, q_start: np.ndarray, q_end: np.ndarray, obstacles: list[Obstacle],
                    held: tuple[np.ndarray, np.ndarray] | None = None,
-                   ignore_contacts_at: float | None = None) -> Contact | None:
+                   ignore_contacts_at: float | None = None, ignored: frozenset[str] = frozenset()) -> Contact | None:
         """The first collision along the joint line ``q_start -> q_end`` (both (6,)), or None.
 
         ``held`` is ``(tcp_T_box (4x4), size_m (3,))`` of a box on the cup. ``ignore_contacts_at`` (0 or 1)
         drops held-box/obstacle pairs that already touch at that end of the line: the supports the box
-        is lifted off or set down on, and its neighbours there.
+        is lifted off or set down on, and its neighbours there. ``ignored`` names obstacles whose contact
+        with the held box is dropped along the whole line (those it touched where a vertical lift began,
+        see ``held_contacts``).
         """
-        dq = np.asarray(q_end, dtype=float) - np.asarray(q_start, dtype=float)
-        n = max(2, int(np.ceil(np.abs(dq).sum() * REACH_M / self.config.check_step_m)) + 1)
-        fractions = np.linspace(0.0, 1.0, n)
-        poses = self.world_T_parts(q_start + fractions[:, None] * dq)  # (n, parts, 4, 4)
+        return self.check_path(np.array([q_start, q_end], dtype=float), obstacles, held, ignore_contacts_at, ignored)
+
+    def check_path(self, waypoints: np.ndarray, obstacles: list[Obstacle],
+                   held: tuple[np.ndarray, np.ndarray] | None = None,
+                   ignore_contacts_at: float | None = None, ignored: frozenset[str] = frozenset()) -> Contact | None:
+        """``check_line`` along the joint polyline ``waypoints`` (m, 6) in one batch; the contact's
+        fraction is of the whole polyline (piece ``i`` spans ``i / (m - 1)`` to ``(i + 1) / (m - 1)``).
+        Equal waypoints check that one configuration."""
+        waypoints = np.asarray(waypoints, dtype=float)
+        dq = np.diff(waypoints, axis=0)  # (m - 1, 6)
+        reach = ARM_REACH_M + (np.linalg.norm(held[1]) if held is not None else 0.0)
+        travel = np.abs(dq) @ reach  # (m - 1,) bound on any point's motion along each piece, metres
+        counts = np.where(travel > 0, np.ceil(travel / self.config.check_step_m).astype(int), 0)
+        fractions, samples = [np.zeros(1)], [waypoints[:1]]
+        for i, count in enumerate(counts):
+            f = np.arange(1, count + 1) / count if count else np.zeros(0)
+            fractions.append((i + f) / len(dq))
+            samples.append(waypoints[i] + f[:, None] * dq[i])
+        fractions, q = np.concatenate(fractions), np.concatenate(samples)
+        n = len(q)
+        poses = self.world_T_parts(q)  # (n, parts, 4, 4)
         names, shapes, radii = list(self.names), list(self.shapes), self.radii
         centres = (poses[:, :, :3, :3] @ self.local_centres[:, :, None])[..., 0] + poses[:, :, :3, 3]
         pairs = self.self_pairs
@@ -148,10 +170,13 @@ class CollisionChecker:
             shapes.append(coal.Box(*size_m))
             held_index = len(names) - 1
             pairs = np.concatenate([pairs, [(held_index, j) for j in self.held_partners]])
-        step_m = np.abs(dq).sum() * REACH_M / (n - 1)  # bound on any point's motion between samples
-        boxes = [(coal.Box(*ob.size_m), _transform(ob.world_T_box)) for ob in obstacles]
-        near_obstacle = _spheres_reach_boxes(centres, radii, obstacles)  # (n, parts, obstacles)
+        step_m = max(float(np.max(travel / np.maximum(counts, 1))), 1e-9)  # bound on any point's motion between samples
+        scene = self._prepared(obstacles)
+        boxes = scene.boxes
+        near_obstacle = _spheres_reach_boxes(centres, radii, scene)  # (n, parts, obstacles)
         near_obstacle[:, self.fixed_parts] = False
+        if held is not None and ignored:
+            near_obstacle[:, held_index, [o for o, ob in enumerate(obstacles) if ob.name in ignored]] = False
         if held is not None and ignore_contacts_at is not None:
             k = 0 if ignore_contacts_at == 0 else n - 1
             held_tf = _transform(poses[k, -1])
@@ -185,6 +210,29 @@ class CollisionChecker:
             next_check[(p, o)] = k + max(1, int(d / (moving * step_m)))
         return None
 
+    def held_contacts(self, q: np.ndarray, obstacles: list[Obstacle],
+                      held: tuple[np.ndarray, np.ndarray]) -> frozenset[str]:
+        """Names of the obstacles the held box ``(tcp_T_box, size_m)`` touches with the arm at ``q`` (6,)."""
+        world_T_held = self.world_T_parts(q)[0, -1] @ self.tool_T_tcp @ held[0]
+        box, tf = coal.Box(*held[1]), _transform(world_T_held)
+        radius = np.linalg.norm(held[1]) / 2.0
+        scene = self._prepared(obstacles)
+        near = _spheres_reach_boxes(world_T_held[None, None, :3, 3], np.array([radius]), scene)[0, 0]
+        return frozenset(ob.name for ob, n, placed in zip(obstacles, near, scene.boxes)
+                         if n and self._distance(box, tf, *placed) <= 0.0)
+
+    def _prepared(self, obstacles: list[Obstacle]) -> "_PreparedObstacles":
+        """The coal shapes and stacked frames of ``obstacles``, built once per list and kept for the last
+        few lists (a plan checks its motions against two or three)."""
+        key = tuple(map(id, obstacles))
+        found = self._prepared_cache.get(key)
+        if found is None or found.obstacles != obstacles:
+            found = _PreparedObstacles.of(list(obstacles))
+            if len(self._prepared_cache) >= 8:
+                self._prepared_cache.pop(next(iter(self._prepared_cache)))
+            self._prepared_cache[key] = found
+        return found
+
     def _distance(self, shape_a, tf_a: coal.Transform3s, shape_b, tf_b: coal.Transform3s) -> float:
         """coal's narrow-phase distance between two placed shapes, metres (<= 0 when touching)."""
         result = coal.DistanceResult()
@@ -197,17 +245,39 @@ def _transform(world_T: np.ndarray) -> coal.Transform3s:
     return coal.Transform3s(world_T[:3, :3], world_T[:3, 3])
 
 
-def _spheres_reach_boxes(centres: np.ndarray, radii: np.ndarray, obstacles: list[Obstacle]) -> np.ndarray:
+@dataclass(frozen=True, eq=False)
+class _PreparedObstacles:
+    """Obstacles as coal shapes and as stacked arrays for the batched sphere test."""
+
+    obstacles: list[Obstacle]
+    """The list these were made from (kept, so its ids stay valid while cached)."""
+    boxes: list
+    """``(coal.Box, coal.Transform3s)`` per obstacle."""
+    world_R: np.ndarray
+    """``(o, 3, 3)`` obstacle rotations."""
+    world_p: np.ndarray
+    """``(o, 1, 3)`` obstacle centres."""
+    half: np.ndarray
+    """``(o, 1, 3)`` half extents."""
+
+    @classmethod
+    def of(cls, obstacles: list[Obstacle]) -> "_PreparedObstacles":
+        empty = np.zeros((0, 1, 3))
+        return cls(obstacles, [(coal.Box(*ob.size_m), _transform(ob.world_T_box)) for ob in obstacles],
+                   np.stack([ob.world_T_box[:3, :3] for ob in obstacles]) if obstacles else np.zeros((0, 3, 3)),
+                   np.stack([ob.world_T_box[:3, 3] for ob in obstacles])[:, None, :] if obstacles else empty,
+                   np.stack([np.asarray(ob.size_m) / 2.0 for ob in obstacles])[:, None, :] if obstacles else empty)
+
+
+def _spheres_reach_boxes(centres: np.ndarray, radii: np.ndarray, scene: _PreparedObstacles) -> np.ndarray:
     """Whether sphere ``(k, p)`` (centres ``(n, parts, 3)``, radii ``(parts,)``) reaches each obstacle box.
 
-    Returns ``(n, parts, obstacles)`` bool from the exact sphere-to-oriented-box distance.
+    Returns ``(n, parts, obstacles)`` bool from the exact sphere-to-oriented-box distance, all pairs in
+    one batched product.
     """
-    if not obstacles:
+    if not scene.obstacles:
         return np.zeros(centres.shape[:2] + (0,), dtype=bool)
-    flat = centres.reshape(-1, 3)
-    reach = np.empty((len(flat), len(obstacles)), dtype=bool)
-    for o, ob in enumerate(obstacles):  # one (n * parts, 3) product per obstacle: BLAS, not tiny matmuls
-        local = (flat - ob.world_T_box[:3, 3]) @ ob.world_T_box[:3, :3]
-        outside = np.maximum(np.abs(local) - np.asarray(ob.size_m) / 2.0, 0.0)
-        reach[:, o] = np.einsum("ij,ij->i", outside, outside) <= np.tile(radii, len(centres)) ** 2
-    return reach.reshape(centres.shape[:2] + (len(obstacles),))
+    local = (centres.reshape(-1, 3)[None] - scene.world_p) @ scene.world_R  # (o, n * parts, 3)
+    outside = np.maximum(np.abs(local) - scene.half, 0.0)
+    reach = ((outside * outside).sum(axis=-1) <= np.tile(radii, len(centres)) ** 2).T
+    return reach.reshape(centres.shape[:2] + (len(scene.obstacles),))

@@ -22,6 +22,8 @@ import ur_analytic_ik
 BASE_T_UIK = np.diag([-1.0, -1.0, 1.0, 1.0])
 """ROS ``base_link`` <- ur-analytic-ik base: a half turn about z (its own inverse)."""
 
+TWO_PI = 2.0 * np.pi
+
 TOOL0_FRAME = "tool0"
 TCP_FRAME = "tcp"
 
@@ -97,12 +99,41 @@ class Ur5eKinematics:
         if not raw:
             return []
         q = np.array(raw)
-        q = q[np.all(np.isfinite(q), axis=1)]
-        q = q + 2.0 * np.pi * np.round((q_seed - q) / (2.0 * np.pi))  # nearest whole turn to the seed
-        q = np.where(q > self.upper, q - 2.0 * np.pi, q)
-        q = np.where(q < self.lower, q + 2.0 * np.pi, q)
-        q = q[np.all((q >= self.lower) & (q <= self.upper), axis=1)]
-        return list(q[np.argsort(np.linalg.norm(q - q_seed, axis=1))])
+        q += TWO_PI * np.round((q_seed - q) / TWO_PI)  # nearest whole turn to the seed (NaN stays NaN)
+        lower, upper = self.lower, self.upper
+        q -= TWO_PI * (q > upper)
+        q += TWO_PI * (q < lower)
+        q = q[((q >= lower) & (q <= upper)).all(axis=1)]  # also drops non-finite rows
+        d = q - q_seed
+        return list(q[np.argsort((d * d).sum(axis=1))])
+
+    def branch(self, q: np.ndarray) -> tuple[int, int, int]:
+        """The closed-form IK branch ``(shoulder, elbow, wrist)`` that ``q`` (6,) lies on, each +-1.
+
+        ``shoulder`` is +1 where the wrist-1 centre lies ahead along the pan direction (the arm reaches
+        out, not back over its base); ``elbow`` is +1 with the elbow above the shoulder-wrist line (elbow
+        up, whichever the shoulder); ``wrist`` is the sign of ``sin(q[4])``. Along a motion that stays
+        clear of singularities the branch does not change.
+        """
+        pin.forwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
+        wrist_1 = self.data.oMi[4].translation
+        shoulder = 1 if wrist_1[0] * np.cos(q[0]) + wrist_1[1] * np.sin(q[0]) >= 0.0 else -1
+        elbow = 1 if np.sin(q[2]) * shoulder >= 0.0 else -1
+        return shoulder, elbow, 1 if np.sin(q[4]) >= 0.0 else -1
+
+    def ik_branch(self, base_T_tcp: np.ndarray, branch: tuple[int, int, int],
+                  q_seed: np.ndarray) -> np.ndarray | IkFailure:
+        """The joint solution (6,) for ``base_T_tcp`` on ``branch`` (see ``branch``) closest to ``q_seed``."""
+        q_seed = np.asarray(q_seed, dtype=float)
+        candidates = self.ik_all(base_T_tcp, q_seed)
+        if not candidates:
+            return self.ik(base_T_tcp, q_seed)
+        for q in candidates:
+            if self.branch(q) == branch:
+                q = self._polish(q, pin.SE3(base_T_tcp))
+                if q is not None and self.within_limits(q):
+                    return q
+        return IkFailure(f"pose out of reach on IK branch {branch} (shoulder, elbow, wrist)")
 
     def ik(self, base_T_tcp: np.ndarray, q_seed: np.ndarray) -> np.ndarray | IkFailure:
         """The joint solution (6,) for ``base_T_tcp`` closest to ``q_seed``, or why there is none."""

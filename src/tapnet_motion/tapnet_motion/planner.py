@@ -1,25 +1,27 @@
 """Pick and place of one box in a packing state: grasp, IK, a chain of rest-to-rest segments, collision check.
 
-The chain, each segment starting and ending at rest:
+The chain, each segment starting and ending at rest, all on one IK branch (elbow up; shoulder and wrist
+as found), so the arm never flips its configuration between segments:
 
-    approach   start -> above the pre-grasp pose at the transfer clearance, then straight down to it;
-               the pre-grasp pose is ``approach_distance_m`` out along the grasped face's normal
-    descend    straight TCP line onto the face                                     (slow)
+    approach   joint line from the start to the safe level straight above the grasp
+    descend    straight down to ``approach_distance_m`` above the face, then onto it      (last part slow)
     grasp      dwell while the vacuum builds
-    lift       straight up by ``approach_distance_m``                              (slow)
-    raise      straight up until the held box clears every obstacle's top
-    transfer   joint line to above the slot, at the same clearance; through a via pose higher up
-               where that line collides (so is the approach's first move)
+    lift       straight up by ``approach_distance_m``                                      (slow)
+    raise      straight up to the safe level
+    transfer   joint line to the safe level above the slot: at equal heights a swing of the shoulder pan
+               and the last wrist; through a via pose higher up where that line collides
     lower      straight down to ``approach_distance_m`` above the slot
-    place      straight down into the slot                                         (slow)
+    place      straight down into the slot                                                (slow)
     release    dwell while the vacuum vents
-    retreat    straight up by ``retreat_distance_m``, and on up to the transfer clearance, so the next
-               approach starts above everything
+    retreat    straight up to the safe level above the slot, so the next approach starts above everything
 
-Straight TCP lines are joint lines, split where they stray from the line (``linear.py``). Every motion
-is checked for collisions of the arm, the tool and (while held) the box against the table, the container
-and the other boxes; the held box may leave and reach its supports. Poses are 4x4 in the world frame
-(``cell.py``), joints ``(6,)`` radians, times seconds from the start of the plan.
+The safe level puts the held box's bottom ``transfer_clearance_m`` above the pile near the pick and above
+the container's rim and contents near the slot, one height for both ends where the arm reaches it.
+Before any collision check every key pose (pick, both safe levels, place) must have IK on the branch;
+then the key poses alone are checked, then the motions. While the box rises from the pile its contacts
+with the boxes it touched at the pick do not count, nor while it goes down into the slot those it touches
+there. Straight TCP lines are joint lines, split where they stray from the line (``linear.py``). Poses
+are 4x4 in the world frame (``cell.py``), joints ``(6,)`` radians, times seconds from the start of the plan.
 """
 from __future__ import annotations
 
@@ -42,13 +44,19 @@ class PlannerConfig:
     approach_distance_m: float = 0.06
     """Pre-grasp stand-off from the grasped face along its normal, metres."""
     transfer_clearance_m: float = 0.08
-    """During transfer the held box's lowest corner is this far above every obstacle's top, metres."""
+    """At the safe levels the held box's lowest corner is this far above the obstacles' tops near it, metres."""
+    lift_clearance_m: float = 0.03
+    """At the safe level above the pick the held box's lowest corner is this far above the obstacles beside
+    it, metres: low enough for the arm to reach above a high pile; the transfer from there is checked."""
+    lift_margin_m: float = 0.03
+    """Obstacles whose footprint comes this close to the target's count as beside it, metres."""
     retreat_distance_m: float = 0.08
     """Straight-up retreat after release, metres."""
     line_tolerance_m: float = 0.002
     """Allowed TCP deviation from the straight lines near contact (descend, lift, place), metres."""
     free_line_tolerance_m: float = 0.03
-    """Allowed TCP deviation from the straight lines away from contact (raise, lower, retreat), metres."""
+    """Allowed TCP deviation from the straight lines away from contact (raise, lower, retreat) on the
+    first try, metres; where such a line collides it is retried within ``line_tolerance_m``."""
     grasp_dwell_s: float = 0.15
     """Wait at contact for the vacuum to seal, seconds."""
     release_dwell_s: float = 0.15
@@ -62,7 +70,7 @@ class PlannerConfig:
     collision: CollisionConfig = CollisionConfig()
     """Tool geometry and check resolution."""
     ik_branches: int = 4
-    """IK branches at the pick tried per tool turn, nearest the start first."""
+    """Elbow-up IK branches (shoulder and wrist) tried per tool turn, nearest the start first."""
     via_heights_m: tuple[float, ...] = (0.05, 0.2)
     """A free move that collides is retried through a via pose this much above its higher end, metres."""
     via_radius_m: float = 0.5
@@ -118,6 +126,9 @@ class PlanFailure:
     """No plan; ``reason`` says what failed and where."""
 
     reason: str
+    key_poses_blocked: bool = False
+    """Every grasp candidate failed at a key pose itself (no IK, or the arm colliding there), before any
+    motion was checked: no chain of this pattern exists, whatever the path."""
 
 
 class MotionPlanner:
@@ -138,9 +149,10 @@ class MotionPlanner:
 
         ``side`` (+-1) picks the face along the state's vertical axis; ``min_corner_m`` and ``extent_m``
         (3,) give the slot in the container frame; ``q_start`` (6,) is where the arm rests now. Tries the
-        tool's four turns about the grasp axis, then up to ``ik_branches`` IK branches at the pick, then
-        both half turns at the place, and returns the first collision-free chain; on failure the reason is
-        the first candidate's, with the number of others that failed too.
+        tool's four turns about the grasp axis, and for each up to ``ik_branches`` elbow-up IK branches
+        (nearest the start first), the whole chain on one branch; a branch without IK at every key pose is
+        dropped before any collision check. Returns the first collision-free chain; on failure the reason
+        is the first candidate's, with the number of others that failed too.
         """
         target = next((b for b in boxes if b.id == box_id), None)
         if target is None:
@@ -157,69 +169,144 @@ class MotionPlanner:
         scene = _Scene(self._static + others, Obstacle(f"box {box_id}", target.world_T_box, grasp.size_m),
                        self.config.transfer_clearance_m + np.linalg.norm(grasp.size_m) / 2)
         failures: list[PlanFailure] = []
+        ik_failures: list[PlanFailure] = []
+        arm_blocked: dict = {}  # (key pose, q[:5]) -> failure of an arm link there, whatever the last wrist
         for yaw in GRASP_YAWS:
             turned = _turned(grasp, yaw)
-            base_T_pick = self.base_T_world @ turned.world_T_tool
-            for q_pick in self.kin.ik_all(base_T_pick, q_start)[:self.config.ik_branches]:
-                result = self._plan_candidate(turned, q_pick, scene, min_corner_m, extent_m, q_start)
+            keys = self._key_poses(turned, scene, min_corner_m, extent_m)
+            for q_pick in self._pick_branches(self.base_T_world @ turned.world_T_tool, q_start):
+                branch = self.kin.branch(q_pick)
+                candidate = self._key_joints(keys, branch, q_pick)
+                if isinstance(candidate, PlanFailure):
+                    ik_failures.append(candidate)
+                    continue
+                result = self._plan_candidate(turned, candidate, scene, q_start, arm_blocked)
                 if isinstance(result, PickPlacePlan):
                     return result
                 failures.append(result)
+        blocked = all(" at the pose " in f.reason for f in failures)
+        failures = failures or ik_failures
         if not failures:
-            return PlanFailure(f"no IK for the pick pose: {self.kin.ik(base_T_pick, q_start).reason}")
+            reason = self.kin.ik(self.base_T_world @ grasp.world_T_tool, q_start).reason
+            return PlanFailure(f"no IK for the pick pose: {reason}", key_poses_blocked=True)
         others_failed = f"; {len(failures) - 1} other grasp candidates failed too" if len(failures) > 1 else ""
-        return PlanFailure(failures[0].reason + others_failed)
+        return PlanFailure(failures[0].reason + others_failed, key_poses_blocked=blocked)
 
-    def _plan_candidate(self, grasp: Grasp, q_pick: np.ndarray, scene: "_Scene", min_corner_m, extent_m,
-                        q_start: np.ndarray) -> PickPlacePlan | PlanFailure:
-        """The chain for one grasp and one IK branch at the pick, checked motion by motion."""
-        approach = self.config.approach_distance_m
+    def _pick_branches(self, base_T_pick: np.ndarray, q_start: np.ndarray) -> list[np.ndarray]:
+        """Elbow-up IK solutions at the pick, one a branch, nearest the start first, at most ``ik_branches``."""
+        seen, out = set(), []
+        for q in self.kin.ik_all(base_T_pick, q_start):
+            branch = self.kin.branch(q)
+            if branch[1] > 0 and branch not in seen:
+                seen.add(branch)
+                out.append(q)
+        return out[:self.config.ik_branches]
+
+    def _key_poses(self, grasp: Grasp, scene: "_Scene", min_corner_m, extent_m) -> "_KeyPoses":
+        """The pick, the two half-turn places, and the TCP heights of the safe levels above them."""
         world_T_pick = grasp.world_T_tool
-        world_T_pregrasp = world_T_pick.copy()
-        world_T_pregrasp[:3, 3] -= world_T_pick[:3, 2] * approach
-        pick_clear_z = scene.clear_z_near(world_T_pick[:2, 3], self.config.transfer_clearance_m)
-        world_T_hover = _raised(world_T_pregrasp, max(0.0, pick_clear_z - world_T_pregrasp[2, 3]))
-        q_hover = self.kin.ik(self.base_T_world @ world_T_hover, q_pick)
-        if isinstance(q_hover, IkFailure):
-            return PlanFailure(f"no IK for the pose above the pick: {q_hover.reason}")
+        clearance = self.config.transfer_clearance_m
+        below_tcp = world_T_pick[2, 3] - _bottom_z(scene.target.world_T_box, grasp.size_m)  # held box under TCP
+        pick_z = scene.top_z_beside(self.config.lift_margin_m) + self.config.lift_clearance_m + below_tcp
+        places = []
+        for world_T_box_placed in placed_box_poses(grasp, self.layout.world_T_container, min_corner_m, extent_m,
+                                                   self.config.grasp):
+            world_T_place = place_tool_pose(grasp, world_T_box_placed)
+            below = world_T_place[2, 3] - _bottom_z(world_T_box_placed, grasp.size_m)
+            rim = max(scene.clear_z_near(world_T_place[:2, 3], 0.0), self.layout.container_top_z)
+            place_zs = (rim + clearance + below, rim + RIM_CLEARANCE_M + below)
+            places.append((world_T_box_placed, world_T_place, place_zs))
+        return _KeyPoses(world_T_pick, pick_z, places)
+
+    def _key_joints(self, keys: "_KeyPoses", branch, q_pick: np.ndarray) -> "_Candidate | PlanFailure":
+        """IK on ``branch`` at every key pose: pick, the safe level above it, above the place and the place.
+
+        Both safe levels are raised to the higher of the two where the arm reaches that high, so the
+        transfer between them is a level swing about the base; above a pile out of reach the pick's level
+        comes down (to ``approach_distance_m`` at the least), and the transfer's check decides. The place's
+        half turn whose joints are nearer the lifted arm comes first.
+        """
+        ik = lambda world_T, seed: self.kin.ik_branch(self.base_T_world @ world_T, branch, seed)
+        best, failure, pick_tops = None, None, {}
+        for world_T_box_placed, world_T_place, place_zs in keys.places:
+            level = max(keys.pick_z, place_zs[0])
+            if level not in pick_tops:
+                lowest = keys.world_T_pick[2, 3] + self.config.approach_distance_m  # out of reach of a high pile:
+                heights = (level, keys.pick_z, (keys.pick_z + lowest) / 2.0, lowest)  # rise as high as it reaches
+                pick_tops[level] = _first_ik(ik, keys.world_T_pick, heights, q_pick)
+            q_pick_top = pick_tops[level]
+            if isinstance(q_pick_top, IkFailure):
+                return PlanFailure(f"no IK above the pick on branch {branch}: {q_pick_top.reason}")
+            q_place = ik(world_T_place, q_pick_top)
+            if isinstance(q_place, IkFailure):
+                failure = failure or PlanFailure(f"no IK for the place pose on branch {branch}: {q_place.reason}")
+                continue
+            q_place_top = _first_ik(ik, world_T_place, (level,) + place_zs, q_place)
+            if isinstance(q_place_top, IkFailure):
+                failure = failure or PlanFailure(f"no IK above the place on branch {branch}: {q_place_top.reason}")
+                continue
+            cost = float(np.abs(q_place_top - q_pick_top).sum())
+            if best is None or cost < best[0]:
+                best = (cost, _Candidate(q_pick, q_pick_top, q_place_top, q_place, world_T_place, world_T_box_placed))
+        return best[1] if best is not None else failure
+
+    def _plan_candidate(self, grasp: Grasp, c: "_Candidate", scene: "_Scene", q_start: np.ndarray,
+                        arm_blocked: dict) -> PickPlacePlan | PlanFailure:
+        """The chain for one grasp on one IK branch, checked cheapest first: the key poses alone, then
+        the motions in execution order.
+
+        The links before the last wrist do not move with it, so a key pose where one of them collides
+        fails for every tool turn with the same first five joints: ``arm_blocked`` remembers those
+        (``(pose name, rounded q[:5])`` to the failure) across the candidates of one plan.
+        """
+        held = (grasp.tool_T_box, grasp.size_m)
+        placed = Obstacle(scene.target.name + " (placed)", c.world_T_box_placed, grasp.size_m)
+        picked_from = self.checker.held_contacts(c.q_pick, scene.obstacles, held)
+        placed_on = self.checker.held_contacts(c.q_place, scene.obstacles, held)
+        poses = [("pick", c.q_pick, False, frozenset()), ("place", c.q_place, True, placed_on),
+                 ("above the slot", c.q_place_top, True, frozenset()),
+                 ("above the pick", c.q_pick_top, True, frozenset())]
+        keys = [(name, np.round(q[:5], 6).tobytes()) for name, q, _, _ in poses]
+        known = next((arm_blocked[key] for key in keys if key in arm_blocked), None)
+        if known is not None:
+            return known
+        for key, (name, q, holding, ignored) in zip(keys, poses):
+            failure = self._check([], [_Motion(name, q, q, holding, False)], scene, grasp, ignored=ignored, pose=True)
+            if failure is not None:
+                if failure.reason.split(" with ")[0].removeprefix("collision of ") in UPSTREAM_OF_LAST_WRIST:
+                    arm_blocked[key] = failure
+                return failure
+        approach = self.config.approach_distance_m
+        world_T_pick, world_T_place = grasp.world_T_tool, c.world_T_place
+        world_T_pick_top = self._world_fk(c.q_pick_top)
+        world_T_place_top = self._world_fk(c.q_place_top)
         chain: list[_Motion] = []
-        failure = (self._free_move(chain, "approach", q_start, q_hover, scene, False)
-                   or self._add_lines(chain, scene, [("approach", world_T_pregrasp, False, False),
-                                                     ("descend", world_T_pick, False, True)]))
+        failure = (self._free_move(chain, "approach", q_start, c.q_pick_top, scene, False)
+                   or self._add_lines(chain, scene, [("descend", _raised(world_T_pick, approach), False, False),
+                                                     ("descend", world_T_pick, False, True)])
+                   or self._add_lines(chain, scene, [("lift", _raised(world_T_pick, approach), True, True),
+                                                     ("raise", world_T_pick_top, True, False)], grasp,
+                                      ignored=picked_from)
+                   or self._free_move(chain, "transfer", chain[-1].q_end, c.q_place_top, scene, True, grasp)
+                   or self._add_lines(chain, scene, [("lower", _raised(world_T_place, approach), True, False),
+                                                     ("place", world_T_place, True, True)], grasp,
+                                      ignored=placed_on)
+                   or self._add_lines(chain, scene, [("retreat", world_T_place_top, False, False)], placed=placed))
         if failure is not None:
             return failure
-        rise = max(approach, pick_clear_z - _bottom_z(scene.target.world_T_box, grasp.size_m))
-        failure = self._add_lines(chain, scene, [("lift", _raised(world_T_pick, approach), True, True),
-                                                 ("raise", _raised(world_T_pick, rise), True, False)], grasp)
-        if failure is not None:
-            return failure
-        q_lifted = chain[-1].q_end
-        first_failure = None
-        for world_T_box_placed, world_T_place, q_preplace in self._placements(grasp, min_corner_m, extent_m,
-                                                                              scene, q_lifted):
-            place_chain = list(chain)
-            placed = Obstacle(scene.target.name + " (placed)", world_T_box_placed, grasp.size_m)
-            place_clear_z = scene.clear_z_near(world_T_place[:2, 3], self.config.transfer_clearance_m)
-            retreat = max(self.config.retreat_distance_m, place_clear_z - world_T_place[2, 3])
-            failure = (self._free_move(place_chain, "transfer", q_lifted, q_preplace, scene, True, grasp)
-                       or self._add_lines(place_chain, scene, [
-                           ("lower", _raised(world_T_place, approach), True, False),
-                           ("place", world_T_place, True, True)], grasp)
-                       or self._add_lines(place_chain, scene, [("retreat", _raised(world_T_place, retreat), False,
-                                                                False)], placed=placed))
-            if failure is None:
-                segments = self._timed_chain(place_chain, q_start)
-                return PickPlacePlan(tuple(segments), world_T_pick, world_T_place, world_T_box_placed, grasp)
-            first_failure = first_failure or failure
-        return first_failure or PlanFailure(
-            "no IK for place pose: neither half turn of the box is reachable above its slot")
+        segments = self._timed_chain(chain, q_start)
+        return PickPlacePlan(tuple(segments), world_T_pick, world_T_place, c.world_T_box_placed, grasp)
+
+    def _world_fk(self, q: np.ndarray) -> np.ndarray:
+        """World pose (4x4) of the TCP at ``q`` (6,)."""
+        return np.asarray(self.layout.world_T_base, dtype=float) @ self.kin.fk(q)
 
     def _free_move(self, chain: list, name: str, q_a: np.ndarray, q_b: np.ndarray, scene: "_Scene",
                    holding: bool, grasp: Grasp | None = None) -> PlanFailure | None:
         """Append a joint line ``q_a -> q_b`` away from contact; where it collides, swing through a via pose
         instead: the start's TCP pose turned about the base axis halfway to the goal's bearing, at
         ``via_radius_m`` from the axis and ``via_heights_m`` above the higher end (first one that is free)."""
-        failure = self._check(chain, _Motion(name, q_a, q_b, holding, False), scene, grasp)
+        failure = self._check(chain, [_Motion(name, q_a, q_b, holding, False)], scene, grasp)
         if failure is None:
             return None
         base_T_a, base_T_b = self.kin.fk(q_a), self.kin.fk(q_b)
@@ -239,67 +326,64 @@ class MotionPlanner:
                 if isinstance(q_via, IkFailure):
                     continue
                 via = list(chain)
-                if (self._check(via, _Motion(name, q_a, q_via, holding, False), scene, grasp) is None
-                        and self._check(via, _Motion(name, q_via, q_b, holding, False), scene, grasp) is None):
+                if self._check(via, [_Motion(name, q_a, q_via, holding, False),
+                                     _Motion(name, q_via, q_b, holding, False)], scene, grasp) is None:
                     chain[:] = via
                     return None
         return failure
 
-    def _check(self, chain: list, motion: "_Motion", scene: "_Scene", grasp: Grasp | None,
-               placed: Obstacle | None = None) -> PlanFailure | None:
-        """Collision-check ``motion`` and append it to ``chain`` when free.
+    def _check(self, chain: list, motions: "list[_Motion]", scene: "_Scene", grasp: Grasp | None,
+               placed: Obstacle | None = None, ignored: frozenset[str] = frozenset(),
+               pose: bool = False) -> PlanFailure | None:
+        """Collision-check consecutive ``motions`` (one polyline, one batch) and append them to ``chain``
+        when free.
 
         Before the grasp the target box is an obstacle like any other; while held it moves with the
-        tool (and may leave its supports during lift and reach them during place); after release it
-        is an obstacle at its placed pose.
+        tool, and its contacts with the obstacles in ``ignored`` (those it lies on or against where a
+        vertical lift starts or a vertical place ends) do not count; after release it is an obstacle at
+        its placed pose. ``pose`` checks the first motion's end configuration alone and appends nothing.
         """
-        if not np.array_equal(motion.q_start, motion.q_end):
-            held = (grasp.tool_T_box, grasp.size_m) if motion.holding else None
+        motions = [m for m in motions if pose or not np.array_equal(m.q_start, m.q_end)]
+        if motions:
+            held = (grasp.tool_T_box, grasp.size_m) if motions[0].holding else None
             obstacles = scene.obstacles if held else scene.obstacles + [placed or scene.target]
-            ignore = {"lift": 0.0, "place": 1.0}.get(motion.name)  # leaving / reaching the supports
-            contact = self.checker.check_line(motion.q_start, motion.q_end, obstacles, held, ignore)
+            path = [motions[0].q_end] * 2 if pose else [motions[0].q_start] + [m.q_end for m in motions]
+            contact = self.checker.check_path(np.array(path), obstacles, held, ignored=ignored)
             if contact is not None:
-                return PlanFailure(f"collision of {contact.parts[0]} with {contact.parts[1]} at "
-                                   f"{contact.fraction:.2f} of a motion ({motion.name})")
-        chain.append(motion)
+                name = motions[min(int(contact.fraction * len(motions)), len(motions) - 1)].name
+                where = "at the pose" if pose else f"at {contact.fraction:.2f} of a motion"
+                parts = f"{contact.parts[0]} with {contact.parts[1]}"
+                return PlanFailure(f"collision of {parts} {where} ({name})")
+        if not pose:
+            chain.extend(motions)
         return None
 
     def _add_lines(self, chain: list, scene: "_Scene", lines: list, grasp: Grasp | None = None,
-                   placed: Obstacle | None = None) -> PlanFailure | None:
-        """Append straight TCP lines ``(name, world_T_goal, holding, slow)`` to ``chain``, checked.
+                   placed: Obstacle | None = None, ignored: frozenset[str] = frozenset()) -> PlanFailure | None:
+        """Append straight TCP lines ``(name, world_T_goal, holding, slow)`` to ``chain``, checked together.
 
-        A line whose goal the TCP already holds (a zero-length lift or lower) is left out.
+        Lines away from contact first follow the TCP line within ``free_line_tolerance_m`` (few pieces,
+        few stops); where that collides, all follow it within ``line_tolerance_m``. A line whose goal the
+        TCP already holds (a zero-length lift or lower) is left out.
         """
-        for name, world_T_goal, holding, slow in lines:
-            q = chain[-1].q_end
-            base_T_goal = self.base_T_world @ world_T_goal
-            if np.linalg.norm(self.kin.fk(q)[:3, 3] - base_T_goal[:3, 3]) < 1e-6:
-                continue
-            tolerance = self.config.line_tolerance_m if slow else self.config.free_line_tolerance_m
-            waypoints = line_waypoints(self.kin, q, base_T_goal, tolerance)
-            if isinstance(waypoints, IkFailure):
-                return PlanFailure(f"no IK for {name} line: {waypoints.reason}")
-            for q_next in waypoints:
-                failure = self._check(chain, _Motion(name, q, q_next, holding, slow), scene, grasp, placed)
-                if failure is not None:
-                    return failure
-                q = q_next
-        return None
-
-    def _placements(self, grasp: Grasp, min_corner_m, extent_m, scene: "_Scene", q_lifted: np.ndarray):
-        """The two half-turn placements ``(world_T_box_placed, world_T_place, q_preplace)`` with IK above
-        the slot, the one whose pre-place joints are nearer the lifted arm first."""
-        found = []
-        for world_T_box_placed in placed_box_poses(grasp, self.layout.world_T_container, min_corner_m,
-                                                   extent_m, self.config.grasp):
-            world_T_place = place_tool_pose(grasp, world_T_box_placed)
-            clear_z = scene.clear_z_near(world_T_place[:2, 3], 0.0)
-            hover = max(self.config.approach_distance_m, clear_z - _bottom_z(world_T_box_placed, grasp.size_m))
-            q_preplace = self.kin.ik(self.base_T_world @ _raised(world_T_place, hover), q_lifted)
-            if not isinstance(q_preplace, IkFailure):
-                found.append((float(np.linalg.norm(q_preplace - q_lifted)), world_T_box_placed, world_T_place,
-                              q_preplace))
-        return [f[1:] for f in sorted(found, key=lambda f: f[0])]
+        failure = None
+        for free_tolerance in dict.fromkeys((self.config.free_line_tolerance_m, self.config.line_tolerance_m)):
+            motions, q = [], chain[-1].q_end
+            for name, world_T_goal, holding, slow in lines:
+                base_T_goal = self.base_T_world @ world_T_goal
+                if np.linalg.norm(self.kin.fk(q)[:3, 3] - base_T_goal[:3, 3]) < 1e-6:
+                    continue
+                tolerance = self.config.line_tolerance_m if slow else free_tolerance
+                waypoints = line_waypoints(self.kin, q, base_T_goal, tolerance)
+                if isinstance(waypoints, IkFailure):
+                    return PlanFailure(f"no IK for {name} line: {waypoints.reason}")
+                for q_next in waypoints:
+                    motions.append(_Motion(name, q, q_next, holding, slow))
+                    q = q_next
+            failure = self._check(chain, motions, scene, grasp, placed, ignored)
+            if failure is None:
+                return None
+        return failure
 
     def _timed_chain(self, chain: list, q_start: np.ndarray) -> list[Segment]:
         """Ruckig segments along the checked motions, with the two vacuum dwells inserted."""
@@ -313,6 +397,14 @@ class MotionPlanner:
             q = motion.q_end
         return segments
 
+
+UPSTREAM_OF_LAST_WRIST = frozenset({"shoulder_link_0", "upper_arm_link_0", "forearm_link_0", "wrist_1_link_0",
+                                    "wrist_2_link_0"})
+"""Collision parts that the last wrist joint does not move."""
+
+RIM_CLEARANCE_M = 0.02
+"""Fallback clearance of the held box over the container rim where the arm cannot reach the transfer
+clearance above a far slot, metres."""
 
 GRASP_YAWS = (0.0, np.pi / 2, -np.pi / 2, np.pi)
 """Turns of the tool about the grasp axis tried in order: suction holds the same at any turn, and another
@@ -331,6 +423,30 @@ class _Motion:
 
 
 @dataclass(frozen=True)
+class _KeyPoses:
+    """World poses a pick and place passes through, before IK."""
+
+    world_T_pick: np.ndarray
+    """TCP at the grasp (4x4)."""
+    pick_z: float
+    """TCP height where the held box clears the pile near the pick, world z."""
+    places: list
+    """Per half turn: ``(world_T_box_placed, world_T_place, (TCP heights above the slot, preferred first))``."""
+
+
+@dataclass(frozen=True)
+class _Candidate:
+    """Joints of the key poses on one IK branch, and the placement they serve."""
+
+    q_pick: np.ndarray
+    q_pick_top: np.ndarray
+    q_place_top: np.ndarray
+    q_place: np.ndarray
+    world_T_place: np.ndarray
+    world_T_box_placed: np.ndarray
+
+
+@dataclass
 class _Scene:
     """What one plan is checked against, and how high a held box must pass over it."""
 
@@ -340,19 +456,47 @@ class _Scene:
     """The box to pick, where it lies."""
     reach_m: float
     """Horizontal distance from the TCP within which an obstacle counts as under the held box, metres."""
+    tops: np.ndarray = field(init=False, repr=False)
+    """``(o + 1,)`` highest point of each obstacle, then of the target, world z."""
+    footprints: np.ndarray = field(init=False, repr=False)
+    """``(o + 1, 2, 2)`` minimum and maximum corner of each one's world-axis bounding box, horizontally."""
+
+    def __post_init__(self):
+        every = self.obstacles + [self.target]
+        self.tops = np.array([_top_z(ob.world_T_box, ob.size_m) for ob in every])
+        self.footprints = np.array([_footprint(ob) for ob in every])
+
+    def top_z_beside(self, margin_m: float) -> float:
+        """Highest top of the obstacles whose footprint comes within ``margin_m`` of the target's (the
+        target's own included), world z: what the target must rise above before it can move sideways."""
+        lo, hi = self.footprints[-1]
+        beside = np.all(self.footprints[:, 0] < hi + margin_m, axis=1) & np.all(self.footprints[:, 1] > lo - margin_m,
+                                                                                axis=1)
+        return float(self.tops[beside].max())
 
     def clear_z_near(self, xy: np.ndarray, extra_m: float) -> float:
-        """Height above the top of every obstacle within ``reach_m`` of ``xy`` (2,) horizontally, plus the
-        transfer clearance and ``extra_m``: where a held box or the tool passes over them, world z."""
-        tops = [_top_z(ob.world_T_box, ob.size_m) for ob in self.obstacles + [self.target]
-                if _horizontal_gap(ob, xy) < self.reach_m]
-        return max(tops) + extra_m
+        """Highest top of the obstacles (target included) whose footprint comes within ``reach_m`` of
+        ``xy`` (2,), plus ``extra_m``: where a held box or the tool passes over them, world z."""
+        gap = np.maximum(np.maximum(self.footprints[:, 0] - xy, xy - self.footprints[:, 1]), 0.0)
+        near = np.linalg.norm(gap, axis=1) < self.reach_m
+        return float(self.tops[near].max()) + extra_m if near.any() else -np.inf
 
 
-def _horizontal_gap(ob: Obstacle, xy: np.ndarray) -> float:
-    """Horizontal distance from ``xy`` (2,) to an obstacle's world-axis bounding box, metres."""
+def _first_ik(ik, world_T: np.ndarray, heights: tuple[float, ...], seed: np.ndarray):
+    """IK of ``world_T`` moved up to the first reachable TCP height (world z) of ``heights``; or the last failure."""
+    result = None
+    for z in heights:
+        raised = _raised(world_T, max(0.0, z - world_T[2, 3]))
+        result = ik(raised, seed)
+        if not isinstance(result, IkFailure):
+            return result
+    return result
+
+
+def _footprint(ob: Obstacle) -> tuple[np.ndarray, np.ndarray]:
+    """Minimum and maximum corner (2,) each of an obstacle's world-axis bounding box, horizontally."""
     half = (np.abs(ob.world_T_box[:3, :3]) @ (np.asarray(ob.size_m) / 2.0))[:2]
-    return float(np.linalg.norm(np.maximum(np.abs(xy - ob.world_T_box[:2, 3]) - half, 0.0)))
+    return ob.world_T_box[:2, 3] - half, ob.world_T_box[:2, 3] + half
 
 
 def _turned(grasp: Grasp, yaw: float) -> Grasp:
@@ -374,8 +518,11 @@ def _raised(world_T: np.ndarray, dz: float) -> np.ndarray:
 
 def _corners_z(world_T_box: np.ndarray, size_m) -> np.ndarray:
     """World heights of a box's 8 corners, ``(8,)``."""
-    signs = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1)  # (3, 8)
-    return world_T_box[2, 3] + world_T_box[2, :3] @ (signs * (np.asarray(size_m)[:, None] / 2.0))
+    return world_T_box[2, 3] + world_T_box[2, :3] @ (_CORNER_SIGNS * (np.asarray(size_m)[:, None] / 2.0))
+
+
+_CORNER_SIGNS = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1)
+"""``(3, 8)`` the corners of a box centred at the origin, in half extents."""
 
 
 def _top_z(world_T_box: np.ndarray, size_m) -> float:
