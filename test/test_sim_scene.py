@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from tapnet_sim.cell import Cell
+from tapnet_sim.cli import generate_sizes
 from tapnet_sim.config import ContainerConfig, SimConfig
 from tapnet_sim.frames import translation
 from tapnet_sim.scene import SpawnError
@@ -39,6 +40,17 @@ def test_scene__stacked_boxes_rest_on_the_table_within_reach():
     assert np.all(poses[:, 2, 3] > config.table.top_z_m)
     assert np.all(poses[:, 2, 3] < config.table.top_z_m + 0.5)
     assert np.linalg.norm(poses[:, :2, 3], axis=1).max() < config.robot.max_reach_m
+
+
+def test_scene__twenty_rand_boxes_dropped_casually_all_stay_in_the_source_area():
+    config, rng = SimConfig(), np.random.default_rng(0)
+    with Cell(config, prefer_egl=False) as cell:
+        report = cell.scene.add_boxes_stacked(generate_sizes("rand", 20, rng), rng)
+        centres = np.array([box.world_T_box[:3, 3] for box in cell.scene.boxes()])
+    assert report.settled and len(centres) == 20
+    offsets = np.abs(centres[:, :2] - config.source.centre_xy_m)
+    assert np.all(offsets <= np.asarray(config.source.size_xy_m) / 2)
+    assert np.all(centres[:, 2] > config.table.top_z_m)
 
 
 def test_scene__layout_puts_box_centres_at_grid_positions():

@@ -9,20 +9,24 @@ from typing import Optional
 
 import numpy as np
 import pybullet as p
-from scipy.spatial.transform import Rotation
 
 from tapnet_sim.config import SimConfig
+from tapnet_sim.drop import choose_drop, height_map
 from tapnet_sim.frames import matrix_from_pose, pose_from_matrix, translation
 from tapnet_sim.looks import box_rgba, box_visual, cardboard_texture
 from tapnet_sim.workspace import Workspace
 
-DROP_CLEARANCE_M = 0.01
-"""Gap between a dropped box's bounding sphere and the highest surface under it (m)."""
-DROP_CANDIDATES = 6
-"""Random drop points drawn per box; it drops at the one over the lowest surface, as a person emptying boxes
-into a tray fills the low spots first, so the pile stays inside the area's walls."""
-DROP_WAIT_MAX_S = 0.6
-"""Longest simulated wait for the pile to rest before the next drop (s)."""
+PUT_BACK_ROUNDS = 3
+"""Most rounds of putting boxes that fell out of the source area back onto the pile."""
+DROP_BATCH = 4
+"""Boxes let go together, at spots that do not overlap, before the pile is waited for and read again."""
+DROP_WAIT_MAX_S = 0.25
+"""Longest simulated wait for a batch to come (nearly) to rest before the next one drops (s)."""
+DROP_REST_SPEED_MPS = 0.05
+"""Between batches the pile counts as resting once every box moves slower than this (m/s) ..."""
+DROP_REST_SPIN_RADPS = 0.5
+"""... and turns slower than this (rad/s): close enough for the next batch to land on; the final settle
+uses `PhysicsConfig`'s strict thresholds."""
 
 
 class SpawnError(ValueError):
@@ -64,13 +68,15 @@ class Scene(Workspace):
 
     # ---- spawning --------------------------------------------------------------------------------------
     def add_boxes_stacked(self, sizes_units, rng: np.random.Generator) -> SettleReport:
-        """Drop boxes of (n, 3) int sizes with random orientations over the source area and let them settle.
+        """Drop boxes of (n, 3) int sizes casually into the source area and let them settle.
 
-        One box at a time falls from just above the boxes already under its drop point, at the lowest of
-        `DROP_CANDIDATES` uniform positions inside the area (its bounding sphere kept over the area where it
-        fits), with a
-        uniform random orientation; the next box drops once the pile rests (or `DROP_WAIT_MAX_S` passed), so
-        boxes land on the pile as it forms instead of falling far and rolling off the table.
+        `DROP_BATCH` boxes at a time are let go just above the lowest part of the pile (see `drop.py`: a
+        large face down, a small yaw and tilt, the whole footprint over the area) at spots that do not
+        overlap; the next batch drops once the pile nearly rests (or `DROP_WAIT_MAX_S` passed), and a final
+        settle waits for full rest. The pile stands well above the low walls (20 RAND boxes make one about
+        0.8 m tall, as tall as the benchmark's own source layout), so a tower of it may still topple: boxes
+        whose centre then lies outside the area are put back onto the pile the same way, up to
+        `PUT_BACK_ROUNDS` times, as the person emptying the cartons would.
         """
         sizes = self._checked_sizes(sizes_units)
         area = self.config.source
@@ -78,28 +84,49 @@ class Scene(Workspace):
         if too_big.size:
             raise SpawnError(f"box {int(too_big[0])} of size {sizes[too_big[0]].tolist()} units is larger than "
                              f"the source area {area.size_xy_m} m")
-        centre, half_area = np.asarray(area.centre_xy_m), np.asarray(area.size_xy_m) / 2
-        simulated = 0.0
-        for size in sizes:
-            radius = float(np.linalg.norm(self.config.scale.to_m(size))) / 2
-            candidates = centre + rng.uniform(-1, 1, (DROP_CANDIDATES, 2)) * (half_area - np.minimum(radius, half_area))
-            surfaces = [self._surface_below(xy, radius) for xy in candidates]
-            xy = candidates[int(np.argmin(surfaces))]
-            z = min(surfaces) + radius + DROP_CLEARANCE_M
-            self.spawn_box(size, matrix_from_pose((*xy, z), Rotation.random(random_state=rng).as_quat()))
-            simulated += self.settle(DROP_WAIT_MAX_S).sim_time_s
-        final = self.settle()
-        return SettleReport(final.settled, simulated + final.sim_time_s)
+        first = len(self.box_bodies)
+        simulated = self._drop_in_batches(list(sizes), lambda k, pose: self.spawn_box(sizes[k], pose), rng)
+        report = self.settle()
+        for _ in range(PUT_BACK_ROUNDS):
+            strays = [i for i in range(first, len(self.box_bodies)) if not self._in_source_area(i)]
+            if not strays:
+                break
+            simulated += report.sim_time_s + self._drop_in_batches(
+                [self.box_sizes_units[i] for i in strays], lambda k, pose: self._move_box(strays[k], pose), rng,
+                moving=strays)
+            report = self.settle()
+        return SettleReport(report.settled, simulated + report.sim_time_s)
 
-    def _surface_below(self, xy: np.ndarray, radius: float) -> float:
-        """Top (world z, m) of the highest box whose bounding box overlaps the square of half side `radius`
-        around `xy`, or of the table: a sphere of `radius` above it cannot start inside any box."""
-        top = self.config.table.top_z_m
-        for body in self.box_bodies:
-            lower, upper = (np.asarray(corner) for corner in p.getAABB(body, physicsClientId=self.client))
-            if np.all(lower[:2] < xy + radius) and np.all(xy - radius < upper[:2]):
-                top = max(top, float(upper[2]))
-        return top
+    def _drop_in_batches(self, sizes: list, let_go, rng: np.random.Generator, moving=()) -> float:
+        """Let go boxes of `sizes` (units) in batches, `let_go(k, world_T_box)` putting the k-th in its drop
+        pose; `moving` lists box ids being put back, left out of the pile. Returns the simulated time (s)."""
+        area, simulated, k = self.config.source, 0.0, 0
+        while k < len(sizes):
+            boxes = [box for box in self.boxes() if box.box_id not in moving]
+            pile = height_map(np.reshape([box.world_T_box for box in boxes], (-1, 4, 4)),
+                              np.reshape([box.size_m / 2 for box in boxes], (-1, 3)), area, self.config.table.top_z_m)
+            taken = np.zeros(pile.top_z.shape, bool)
+            for _ in range(DROP_BATCH):
+                drop = (choose_drop(pile, self.config.scale.to_m(sizes[k]), rng, taken, to_centre=bool(moving))
+                        if k < len(sizes) else None)
+                if drop is None:
+                    break
+                let_go(k, drop)
+                k += 1
+            simulated += self._step_until_rest(DROP_WAIT_MAX_S, DROP_REST_SPEED_MPS, DROP_REST_SPIN_RADPS).sim_time_s
+        return simulated
+
+    def _move_box(self, box_id: int, world_T_box: np.ndarray) -> None:
+        """Put box `box_id` at `world_T_box`, at rest."""
+        body = self.box_bodies[box_id]
+        p.resetBasePositionAndOrientation(body, *pose_from_matrix(world_T_box), physicsClientId=self.client)
+        p.resetBaseVelocity(body, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], physicsClientId=self.client)
+
+    def _in_source_area(self, box_id: int) -> bool:
+        """Whether box `box_id`'s centre lies over the source area's rectangle."""
+        area = self.config.source
+        offset = self.world_T_box(box_id)[:2, 3] - np.asarray(area.centre_xy_m)
+        return bool(np.all(np.abs(offset) <= np.asarray(area.size_xy_m) / 2))
 
     def step(self, duration_s: float) -> None:
         """Run physics for `duration_s` of simulated time."""
@@ -177,24 +204,29 @@ class Scene(Workspace):
         control-rate step `physics_hz`.
         """
         physics = self.config.physics
-        max_steps = round((physics.settle_max_s if max_s is None else max_s) * physics.settle_hz)
+        return self._step_until_rest(physics.settle_max_s if max_s is None else max_s, physics.settle_speed_mps,
+                                     physics.settle_spin_radps)
+
+    def _step_until_rest(self, max_s: float, speed_mps: float, spin_radps: float) -> SettleReport:
+        """Step at `settle_hz` until every box moves slower than `speed_mps` and turns slower than `spin_radps`."""
+        physics = self.config.physics
+        max_steps = round(max_s * physics.settle_hz)
         check_every = max(1, physics.settle_hz // 60)
         p.setTimeStep(1.0 / physics.settle_hz, physicsClientId=self.client)
         try:
             for step in range(check_every, max_steps + check_every, check_every):
                 for _ in range(check_every):
                     p.stepSimulation(physicsClientId=self.client)
-                if self._at_rest():
+                if self._at_rest(speed_mps, spin_radps):
                     return SettleReport(True, step / physics.settle_hz)
             return SettleReport(False, max_steps / physics.settle_hz)
         finally:
             p.setTimeStep(1.0 / physics.physics_hz, physicsClientId=self.client)
 
-    def _at_rest(self) -> bool:
-        physics = self.config.physics
+    def _at_rest(self, speed_mps: float, spin_radps: float) -> bool:
         for body in self.box_bodies:
             linear, angular = p.getBaseVelocity(body, physicsClientId=self.client)
-            if np.linalg.norm(linear) > physics.settle_speed_mps or np.linalg.norm(angular) > physics.settle_spin_radps:
+            if np.linalg.norm(linear) > speed_mps or np.linalg.norm(angular) > spin_radps:
                 return False
         return True
 
