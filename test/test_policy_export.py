@@ -123,3 +123,9 @@ def test_export_main__benchmarks_the_model_into_its_manifest_entry(exported, cap
     assert entry["benchmark"]["instances"] == "make_instances('rand', 1, 12, seed=0)"
     assert entry["benchmark"]["summary"]["packed"]["mean"] == 12.0
     assert entry["layout_version"] == 1
+
+
+@pytest.mark.parametrize("target", ["single", "multi-last"])
+def test_make_policy__plain_tapnet_pp_finds_the_shipped_rand_model(target):
+    policy = make_policy("tapnet++", target=target, source="rand")
+    assert policy.scorer.meta["setting"] == {"source": "rand", "target": target, "boxes": 20}

@@ -22,6 +22,7 @@ setup(
         "tapnet-speed-bench = tapnet_policy.speed_bench:main",
         "tapnet-physics-check = tapnet_policy.physics_check:main",
         "tapnet-bench-table = tapnet_policy.bench_table:main",
+        "tapnet-train = tapnet_policy.ppo:main",
         "tapnet-cell = tapnet_policy.nodes.launch_cell:main",
         "tapnet-policy-node = tapnet_policy.nodes.policy_node:main",
         "tapnet-cell-orchestrator = tapnet_policy.nodes.orchestrator_node:main",

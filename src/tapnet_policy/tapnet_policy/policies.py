@@ -33,7 +33,7 @@ HEURISTICS = {"greedy-ems": GreedyEMS, "lowest-top": LowestTop, "random": Random
 LEARNED = ("tapnet++", "tapnet++-search")
 SEARCH_BUDGET = 4
 """Default ``K`` of ``tapnet++-search``."""
-MODELS_DIR = os.path.join(os.path.dirname(__file__), "..", "..", "..", "models")
+MODELS_DIR = os.path.normpath(os.path.join(os.path.dirname(__file__), "..", "..", "..", "models"))
 """The repository's ``models/`` folder, where the shipped models and their manifest lie."""
 
 
