@@ -132,3 +132,10 @@ def test_env__restore_replays_containers_and_takes_a_perceived_source():
     held_only[[10, 11]] = True  # box 1 held along its local Z: states 4 and 5
     obs = env.restore(sizes, extract_precedence(sizes, np.array([[0, 0, 0], [50, 0, 0]])), packed, held_only)
     assert set(np.nonzero(obs.valid)[0]) <= {10, 11} and obs.valid.any()
+
+
+def test_env__restore_keeps_an_oversized_perceived_box_as_blocker_only():
+    sizes = np.array([[30, 30, 30], [40, 40, 130]])  # box 1's hidden extent estimated far too long
+    env = TapEnv()
+    obs = env.restore(sizes, extract_precedence(sizes, np.array([[0, 0, 0], [60, 0, 0]])), [])
+    assert not obs.valid[6:].any() and obs.valid[:6].any() and env.unpackable.tolist() == [1]

@@ -129,3 +129,21 @@ def test_export_main__benchmarks_the_model_into_its_manifest_entry(exported, cap
 def test_make_policy__plain_tapnet_pp_finds_the_shipped_rand_model(target):
     policy = make_policy("tapnet++", target=target, source="rand")
     assert policy.scorer.meta["setting"] == {"source": "rand", "target": target, "boxes": 20}
+
+
+def test_learned_policy__decides_on_a_restored_live_cell_state():
+    """The cell's policy node restores the env from a perceived scene (no instance): the shipped model
+    must still choose a valid pair there."""
+    import numpy as np
+
+    from tapnet_perception.precedence import extract_precedence
+    from tapnet_policy.env import TapEnv
+    from tapnet_policy.policies import make_policy
+    from tapnet_policy.settings import Target
+
+    policy = make_policy("tapnet++", 0, target=Target.MULTI_LAST, source="rand")
+    env = TapEnv()
+    sizes = np.array([[30, 20, 10], [40, 40, 40], [25, 35, 45]])
+    env.restore(sizes, extract_precedence(sizes, np.array([[0, 0, 0], [50, 0, 0], [0, 60, 0]])), [])
+    j, k = policy.select(env)
+    assert env.observation.valid[j, k]

@@ -55,8 +55,10 @@ def test_camera__projected_box_centres_land_on_that_box_in_segmentation(layout_f
 
 def test_camera__table_depth_is_the_distance_to_the_table(layout_frames):
     cell, source, _ = layout_frames
-    # Camera 1 m straight above the table; the centre pixel sees the empty middle of the area: bare table.
-    assert source.depth[240, 320] == pytest.approx(1.0, abs=1e-3)
+    # Camera straight above the table; the centre pixel sees the empty middle of the area: bare table.
+    config = cell.config
+    height = config.source_camera.eye_m[2] - config.source_camera.target_m[2]
+    assert source.depth[240, 320] == pytest.approx(height, abs=1e-3)
     assert source.segmentation[240, 320] == -1
     assert source.color.dtype == np.uint8 and source.color.shape == (480, 640, 3)
 
@@ -82,8 +84,10 @@ def test_depth_noise__is_seeded_with_the_documented_sigma_and_dropout():
         c = cell.capture("source", np.random.default_rng(8)).depth
     np.testing.assert_array_equal(a, b)
     assert not np.array_equal(np.nan_to_num(a), np.nan_to_num(c))
-    bare_table_at_1m = a[200:280, 280:360]
-    assert np.nanstd(bare_table_at_1m) == pytest.approx(noise.sigma0_m + noise.k_per_m, rel=0.15)
+    camera = SimConfig().source_camera
+    z = camera.eye_m[2] - camera.target_m[2]
+    bare_table = a[200:280, 280:360]
+    assert np.nanstd(bare_table) == pytest.approx(noise.sigma0_m + noise.k_per_m * z ** 2, rel=0.15)
     assert np.isnan(a).mean() == pytest.approx(0.01, abs=0.004)
 
 

@@ -102,12 +102,19 @@ class TapEnv:
         units, as perceived, with their ``precedence``) are new each time, while the containers hold
         what was really placed; ``placements`` replays them, one list a container, the last one open.
         ``state_filter (6 n,)`` bool restricts the states a decision may use (the re-evaluation of a
-        box already held along one axis). Containers are not opened here: when nothing fits, the
-        observation has no valid pair and the cell decides.
+        box already held along one axis). A perceived box that fits the container in no orientation
+        (an estimated hidden extent can be far off) stays in the source as a blocker but none of its
+        states is valid; ``self.unpackable`` lists such boxes. Containers are not opened here: when
+        nothing fits, the observation has no valid pair and the cell decides.
         """
-        sizes = self._checked_sizes(sizes, "perceived scene")
+        sizes = np.asarray(sizes, dtype=np.int64).reshape(-1, 3)
+        fits_some_state = self._fitting_boxes(sizes)
+        self.unpackable = np.flatnonzero(~fits_some_state)
+        allowed = np.repeat(fits_some_state, N_STATES)
+        if state_filter is not None:
+            allowed &= np.asarray(state_filter, dtype=bool)
         self.instance = None
-        self._set_source(sizes, precedence, state_filter)
+        self._set_source(sizes, precedence, allowed)
         self.containers, self._evaluations = [], []
         for packed in placements or [[]]:
             self._open_container(capacity=len(packed) + self.n)
@@ -150,11 +157,14 @@ class TapEnv:
         return [c.placements for c in self.containers]
 
     # -- internals ----------------------------------------------------------------------------
+    def _fitting_boxes(self, sizes: np.ndarray) -> np.ndarray:
+        """``(n,)`` bool: the box fits an empty container in at least one packing state."""
+        fits = np.all(oriented_sizes(sizes) <= np.array(self.config.container_size), axis=1)
+        return fits.reshape(len(sizes), N_STATES).any(axis=1)
+
     def _checked_sizes(self, sizes, name: str) -> np.ndarray:
         sizes = np.asarray(sizes, dtype=np.int64).reshape(-1, 3)
-        extents = oriented_sizes(sizes)
-        fits = np.all(extents <= np.array(self.config.container_size), axis=1)
-        too_big = ~fits.reshape(len(sizes), N_STATES).any(axis=1)
+        too_big = ~self._fitting_boxes(sizes)
         if too_big.any():
             i = int(np.flatnonzero(too_big)[0])
             raise ValueError(f"{name!r}: box {i} of size {sizes[i].tolist()} fits the container "
@@ -163,6 +173,7 @@ class TapEnv:
 
     def _set_source(self, sizes: np.ndarray, precedence: Precedence, state_filter=None) -> None:
         self.n = len(sizes)
+        self.sizes = sizes
         self.extents = oriented_sizes(sizes)
         self.volumes = sizes.prod(axis=1)
         self.precedence = precedence

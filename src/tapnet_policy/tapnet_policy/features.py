@@ -85,7 +85,7 @@ def features(env: TapEnv) -> Features:
     global_ = np.array([nb / env.n, env.volumes[alive].sum() / volume,
                         newest.packed_volume / volume, newest.heightmap.max() / size[2]],
                        dtype=np.float32)
-    local = env.instance.sizes[alive].astype(np.float32)
+    local = env.sizes[alive].astype(np.float32)
     boxes = np.concatenate([local / size, local.prod(axis=1, keepdims=True) / volume,
                             obs.state_accessible[N_STATES * alive[:, None] + np.array([0, 2, 4])],
                             prec.sum(axis=2) / env.n,

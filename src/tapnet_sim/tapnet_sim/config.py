@@ -164,8 +164,8 @@ class SimConfig:
     """Where source boxes are dropped or laid out."""
     containers: tuple[ContainerConfig, ...] = (ContainerConfig(),)
     """Target containers, one or more."""
-    source_camera: CameraConfig = CameraConfig(eye_m=(0.0, -0.47, 1.75), target_m=(0.0, -0.47, 0.75))
-    """RGBD camera over the source area, 1 m above the table."""
+    source_camera: CameraConfig = CameraConfig(eye_m=(0.0, -0.47, 2.55), target_m=(0.0, -0.47, 0.75))
+    """RGBD camera over the source area, 1.8 m above the table: a casual pile of 20 boxes stands up to 1.1 m."""
     container_camera: CameraConfig = CameraConfig(eye_m=(0.0, 0.52, 1.75), target_m=(0.0, 0.52, 0.75))
     """RGBD camera over the container(s), 1 m above the table."""
     overview_camera: CameraConfig = CameraConfig(

@@ -110,7 +110,8 @@ class PolicyNode(Node):
         chosen = decision.decide(self.env, self.policy, faces, poses)
         if chosen is None:
             return (Response.NO_FEASIBLE_PLACEMENT,
-                    f"no box of {len(ids)} ({int(excluded.sum())} excluded) fits container {cell.open_container}")
+                    f"no box of {len(ids)} ({int(excluded.sum())} excluded, {len(self.env.unpackable)} perceived "
+                    f"larger than the container) fits container {cell.open_container}")
         self.fill_plan(plan, chosen, int(ids[chosen.index]), sizes_m[chosen.index], poses[chosen.index])
         self.marker_pub.publish(box_markers(scene.header, "chosen_pick", [
             (plan.box_id, sizes_m[chosen.index], poses[chosen.index])], 1.0))
