@@ -10,7 +10,7 @@ INTERFACES := $(wildcard msg/CMakeLists.txt msg/package.xml msg/*/*.msg msg/*/*.
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export PYTHONHASHSEED := 0
 
-.PHONY: setup test demo bench-demo soak speed-bench clean
+.PHONY: setup test demo demo-rgbd bench-demo soak speed-bench clean
 
 setup: $(STAMP)
 
@@ -30,8 +30,12 @@ test: setup
 	$(PY) -m pytest -q test
 
 demo: setup
-	$(VENV)/bin/tapnet-cell --episodes 1 --seed 0 --boxes 20 --target multi-last --perception rgbd \
-	  --motion teleport --out out/demo
+	$(VENV)/bin/tapnet-cell --episodes 1 --seed 0 --boxes 20 --target multi-last --policy tapnet++ \
+	  --perception truth --motion teleport --out out/demo
+
+demo-rgbd: setup
+	$(VENV)/bin/tapnet-cell --episodes 1 --seed 0 --boxes 20 --target multi-last --policy tapnet++ \
+	  --perception rgbd --motion teleport --out out/demo-rgbd
 
 bench-demo: setup
 	$(VENV)/bin/tapnet-bench --generate rand --count 20 --boxes 20 --seed 0 --target single \
