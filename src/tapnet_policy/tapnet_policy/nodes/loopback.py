@@ -1,6 +1,6 @@
 """Keep DDS on this machine: re-run a command inside a network namespace whose only interface is ``lo``.
 
-The same recipe as the tests' ``ros_support``: ``unshare --net``, ``ip link set lo up``, and
+The tests (``test/ros_support.py``) use it too. The recipe: ``unshare --net``, ``ip link set lo up``, and
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``. No ROS import.
 """
 from __future__ import annotations
