@@ -5,8 +5,7 @@ import numpy as np
 import torch
 
 from tapnet_policy import ppo
-from tapnet_policy.baselines import RandomPolicy
-from tapnet_policy.env import EnvConfig, TapEnv
+from tapnet_policy.env import EnvConfig
 from tapnet_policy.env_pool import EnvPool
 from tapnet_policy.policy_io import load_policy
 from tapnet_policy.settings import Target
