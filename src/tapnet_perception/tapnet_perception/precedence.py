@@ -137,9 +137,18 @@ def accessible_axes(prec: Precedence, alive) -> np.ndarray:
     (paper sec. 3.1). Picking a box removes its edges: only alive blockers count. Boxes no longer
     alive are never accessible.
     """
+    return source_state(prec, alive)[0]
+
+
+def source_state(prec: Precedence, alive) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`accessible_axes` and :func:`state_precedence` together, counting the blockers once.
+
+    The environment needs both after every pick; this is its hot path.
+    """
     alive = np.asarray(alive, dtype=bool)
     moves, faces = _blocker_counts(prec.mb, prec.ab, alive)
-    return (alive & (moves == 0))[:, None] & (faces == 0).any(axis=-1)
+    access = (alive & (moves == 0))[:, None] & (faces == 0).any(axis=-1)
+    return access, _state_rows(prec.mb, prec.ab, alive, faces)
 
 
 @numba.njit(cache=True)
@@ -180,9 +189,7 @@ def state_precedence(prec: Precedence, alive) -> np.ndarray:
 
     Columns of boxes that are no longer alive are zero.
     """
-    alive = np.asarray(alive, dtype=bool)
-    _, faces = _blocker_counts(prec.mb, prec.ab, alive)
-    return _state_rows(prec.mb, prec.ab, alive, faces)
+    return source_state(prec, alive)[1]
 
 
 def edges(prec: Precedence, alive) -> list[Edge]:

@@ -16,8 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from tapnet_perception.boxes import N_STATES, oriented_sizes
-from tapnet_perception.precedence import Precedence, accessible_axes, extract_precedence, \
-    state_precedence
+from tapnet_perception.precedence import Precedence, extract_precedence, source_state
 
 from .container import Container, Placement
 from .instances import Instance
@@ -195,7 +194,7 @@ class TapEnv:
 
     def _observe(self) -> None:
         alive_states = np.repeat(self.alive, N_STATES)
-        access = accessible_axes(self.precedence, self.alive)  # (n, 3)
+        access, state_rows = source_state(self.precedence, self.alive)  # (n, 3), (6 n, 2, n)
         accessible = alive_states & self.state_filter & access[
             np.arange(self.n * N_STATES) // N_STATES, np.tile(np.arange(N_STATES) // 2, self.n)]
         usable = self._usable()
@@ -205,7 +204,7 @@ class TapEnv:
         valid = [self._evaluations[c][0] & accessible[:, None] for c in usable]
         self.observation = Observation(
             state_sizes=self.extents.astype(np.int32),
-            state_precedence=state_precedence(self.precedence, self.alive),
+            state_precedence=state_rows,
             state_alive=alive_states,
             state_accessible=accessible,
             ems=np.concatenate([self.containers[c].ems for c in usable]),
