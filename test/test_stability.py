@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from tapnet_policy.container import Container
-from tapnet_policy.stability import convex_hull, in_convex
+from tapnet_policy.stability import check_placement, convex_hull, in_convex, placement_mask
 
 
 def valid(container, extent, x, y):
@@ -11,11 +11,10 @@ def valid(container, extent, x, y):
 
     Evaluated through a one-EMS query at exactly that corner, so only fit and stability decide.
     """
-    from tapnet_policy.container import _placement_mask
     c = container._compressed
     ems = np.array([[x, y, 0, 100 - x, 100 - y, 100]], dtype=np.int64)
-    ok, z = _placement_mask(np.array([extent], np.int64), np.array([True]), ems, 100, c.xs, c.ys, c.h,
-                            c.labels, c.x_cell, c.y_cell, container.shrink, *container.records.arrays())
+    ok, z = placement_mask(np.array([extent], np.int64), np.array([True]), ems, 100, c.xs, c.ys, c.h,
+                           c.labels, c.x_cell, c.y_cell, container.shrink, *container.records.arrays())
     return bool(ok[0, 0]), int(z[0, 0])
 
 
@@ -81,3 +80,30 @@ def test_convex_hull__square_with_inner_points():
     hull = convex_hull(pts)
     assert {tuple(v) for v in hull} == {(0, 0), (2, 0), (2, 2), (0, 2)}
     assert in_convex(hull, len(hull), 1.0, 1.0) and not in_convex(hull, len(hull), 2.1, 1.0)
+
+
+def test_stability__every_pair_the_mask_accepts_is_accepted_by_a_fresh_check_and_placed():
+    """The batched mask and ``Container.place`` judge with the same kernel on the same records; a
+    stale compiled copy of the kernel once made them disagree (see ``placement_mask``)."""
+    from tapnet_policy.env import EnvConfig, TapEnv
+    from tapnet_policy.instances import make_instances
+    from tapnet_policy.settings import Target
+    rng, checked = np.random.default_rng(0), 0
+    env = TapEnv(EnvConfig(target=Target.MULTI_LAST))
+    for inst in make_instances("rand", 4, 20, 11):
+        env.reset(inst)
+        while not env.done:
+            obs, cont = env.observation, env.containers[-1]
+            c, n = cont._compressed, len(cont.records.mass)
+            for j, k in zip(*np.nonzero(obs.valid)):
+                sx, sy, sz = (int(e) for e in env.extents[j])
+                ok, z = check_placement(c.xs, c.ys, c.h, c.labels, c.x_cell, c.y_cell, int(obs.ems[k, 0]),
+                                        int(obs.ems[k, 1]), sx, sy, sz, cont.shrink, *cont.records.arrays(),
+                                        np.empty((c.h.size, 4)), np.empty(c.h.size, np.int64), np.zeros(n),
+                                        np.zeros((n, 2)))
+                assert ok and z == obs.z_rest[j, k]
+                checked += 1
+            j, k = np.nonzero(obs.valid)
+            pick = rng.integers(len(j))
+            env.step(j[pick], k[pick])
+    assert checked > 1000

@@ -8,14 +8,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
 from tapnet_perception.ems import ems_from_compressed
 from tapnet_perception.heightmap import compress, empty_heightmap
 
 from .stability import SHRINK, SupportRecords, check_placement, contacts, footprint_cells, \
-    record_placement, resting_height
+    placement_mask, record_placement, resting_height
 
 
 @dataclass(frozen=True)
@@ -30,39 +29,6 @@ class Placement:
     @property
     def volume(self) -> int:
         return self.extent[0] * self.extent[1] * self.extent[2]
-
-
-@numba.njit(cache=True)
-def _placement_mask(extents, state_ok, ems, height, xs, ys, hc, labels, x_cell, y_cell, shrink,
-                    mass, center, load, load_moment, on_floor, hull, hull_n, sup_id, sup_frac,
-                    sup_point, sup_n):
-    """Validity ``(N, M)`` and resting height ``(N, M)`` of every (oriented box, EMS) pair."""
-    n, m = extents.shape[0], ems.shape[0]
-    valid = np.zeros((n, m), dtype=np.bool_)
-    z_rest = np.zeros((n, m), dtype=np.int32)
-    rects = np.empty((hc.shape[0] * hc.shape[1], 4), dtype=np.float64)
-    rect_label = np.empty(hc.shape[0] * hc.shape[1], dtype=np.int64)
-    delta = np.zeros(mass.shape[0])
-    delta_moment = np.zeros((mass.shape[0], 2))
-    for j in range(n):
-        if not state_ok[j]:
-            continue
-        sx, sy, sz = extents[j, 0], extents[j, 1], extents[j, 2]
-        for k in range(m):
-            if sx > ems[k, 3] or sy > ems[k, 4]:
-                continue
-            x0, y0 = ems[k, 0], ems[k, 1]
-            i0, i1, j0, j1 = footprint_cells(x_cell, y_cell, x0, y0, sx, sy)
-            z = resting_height(hc, i0, i1, j0, j1)
-            if z + sz > height:
-                continue
-            stable, _ = check_placement(xs, ys, hc, labels, x_cell, y_cell, x0, y0, sx, sy, sz,
-                                        shrink, mass, center, load, load_moment, on_floor, hull,
-                                        hull_n, sup_id, sup_frac, sup_point, sup_n, rects,
-                                        rect_label, delta, delta_moment)
-            valid[j, k] = stable
-            z_rest[j, k] = z
-    return valid, z_rest
 
 
 class Container:
@@ -113,7 +79,7 @@ class Container:
         ``z_rest (N, M)`` int32.
         """
         c = self._compressed
-        return _placement_mask(np.ascontiguousarray(extents, dtype=np.int64), state_ok,
+        return placement_mask(np.ascontiguousarray(extents, dtype=np.int64), state_ok,
                                self._ems.astype(np.int64), self.size[2], c.xs, c.ys, c.h, c.labels,
                                c.x_cell, c.y_cell, self.shrink, *self.records.arrays())
 

@@ -226,6 +226,44 @@ def check_placement(xs, ys, hc, labels, x_cell, y_cell, x0, y0, sx, sy, sz, shri
 
 
 @numba.njit(cache=True)
+def placement_mask(extents, state_ok, ems, height, xs, ys, hc, labels, x_cell, y_cell, shrink,
+                    mass, center, load, load_moment, on_floor, hull, hull_n, sup_id, sup_frac,
+                    sup_point, sup_n):
+    """Validity ``(N, M)`` and resting height ``(N, M)`` of every (oriented box, EMS) pair.
+
+    It lives here, beside :func:`check_placement`, on purpose: numba's on-disk cache of a kernel is
+    invalidated only by changes to the kernel's own file, so a caller cached in another module kept
+    running an old copy of its callees after they changed (a mask that disagreed with ``place``).
+    """
+    n, m = extents.shape[0], ems.shape[0]
+    valid = np.zeros((n, m), dtype=np.bool_)
+    z_rest = np.zeros((n, m), dtype=np.int32)
+    rects = np.empty((hc.shape[0] * hc.shape[1], 4), dtype=np.float64)
+    rect_label = np.empty(hc.shape[0] * hc.shape[1], dtype=np.int64)
+    delta = np.zeros(mass.shape[0])
+    delta_moment = np.zeros((mass.shape[0], 2))
+    for j in range(n):
+        if not state_ok[j]:
+            continue
+        sx, sy, sz = extents[j, 0], extents[j, 1], extents[j, 2]
+        for k in range(m):
+            if sx > ems[k, 3] or sy > ems[k, 4]:
+                continue
+            x0, y0 = ems[k, 0], ems[k, 1]
+            i0, i1, j0, j1 = footprint_cells(x_cell, y_cell, x0, y0, sx, sy)
+            z = resting_height(hc, i0, i1, j0, j1)
+            if z + sz > height:
+                continue
+            stable, _ = check_placement(xs, ys, hc, labels, x_cell, y_cell, x0, y0, sx, sy, sz,
+                                        shrink, mass, center, load, load_moment, on_floor, hull,
+                                        hull_n, sup_id, sup_frac, sup_point, sup_n, rects,
+                                        rect_label, delta, delta_moment)
+            valid[j, k] = stable
+            z_rest[j, k] = z
+    return valid, z_rest
+
+
+@numba.njit(cache=True)
 def convex_hull(points):
     """Counter-clockwise convex hull of ``(P, 2)`` points (Andrew's monotone chain), ``(V, 2)``."""
     order = np.argsort(points[:, 0] * 1e7 + points[:, 1])  # grid coordinates: x, then y
