@@ -1,9 +1,11 @@
 """Export of the actor, the loader's errors, and the ``tapnet++`` policies in the benchmark."""
 import json
 
+import numpy as np
 import pytest
 import torch
 
+from tapnet_policy.baselines import GreedyEMS, greedy_ems_of_each_state
 from tapnet_policy.bench import run_benchmark
 from tapnet_policy.env import EnvConfig, TapEnv
 from tapnet_policy.export import META_FILE, export_actor, read_manifest
@@ -13,7 +15,7 @@ from tapnet_policy.instances import make_instances
 from tapnet_policy.learned import NetworkPolicy, argmax_pair
 from tapnet_policy.network import Actor, NetworkConfig, TapNetPP
 from tapnet_policy.policies import make_policy, shipped_model
-from tapnet_policy.policy_io import ModelFileError, load_policy
+from tapnet_policy.policy_io import ModelFileError, exported_weights, load_policy
 from tapnet_policy.settings import Target
 
 from test_policy_network import seeded_states
@@ -87,9 +89,9 @@ def test_make_policy__tapnet_pp_file_runs_in_the_benchmark(exported):
 
 def test_make_policy__plain_tapnet_pp_picks_the_manifest_model_of_the_setting(exported):
     _, path = exported
-    assert shipped_model("rand", Target.MULTI_LAST, str(path.parent)) == str(path)
+    assert shipped_model("rand", Target.MULTI_LAST, models_dir=str(path.parent)) == str(path)
     with pytest.raises(ValueError, match="no shipped tapnet\\+\\+ model for rand single"):
-        shipped_model("rand", Target.SINGLE, str(path.parent))
+        shipped_model("rand", Target.SINGLE, models_dir=str(path.parent))
     with pytest.raises(ValueError, match="needs the source and target"):
         make_policy("tapnet++")
 
@@ -147,3 +149,57 @@ def test_learned_policy__decides_on_a_restored_live_cell_state():
     env.restore(sizes, extract_precedence(sizes, np.array([[0, 0, 0], [50, 0, 0], [0, 60, 0]])), [])
     j, k = policy.select(env)
     assert env.observation.valid[j, k]
+
+
+def test_greedy_ems_of_each_state__one_valid_pair_per_placeable_state_and_greedy_among_them():
+    env = TapEnv(EnvConfig(target=Target.MULTI_LAST))
+    env.reset(make_instances("rand", 1, 12, 4)[0])
+    for _ in range(5):
+        valid, best = env.observation.valid, greedy_ems_of_each_state(env)
+        assert not (best & ~valid).any()
+        np.testing.assert_array_equal(best.sum(axis=1), valid.any(axis=1).astype(int))
+        j, k = GreedyEMS().select(env)
+        assert best[j, k]
+        env.step(j, k)
+
+
+def test_make_policy__tapnet_baseline_chooses_the_state_and_greedy_ems_places_it(exported, tmp_path):
+    _, pair_model = exported
+    torch.manual_seed(4)
+    state_model = tmp_path / "tapnet-test.pt"
+    export_actor(TapNetPP(NetworkConfig()).eval(), str(state_model), {**SETTING, "action": "state"})
+    policy = make_policy(f"tapnet:{state_model}")
+    env = TapEnv(EnvConfig(target=Target.MULTI_LAST))
+    env.reset(make_instances("rand", 1, 12, 2)[0])
+    while not env.done:
+        j, k = policy.select(env)
+        assert greedy_ems_of_each_state(env)[j, k]
+        env.step(j, k)
+    assert env.metrics().packed == 12
+    with pytest.raises(ModelFileError, match="trained to choose a 'pair'"):
+        make_policy(f"tapnet:{pair_model}")
+    with pytest.raises(ModelFileError, match="trained to choose a 'state'"):
+        make_policy(f"tapnet++:{state_model}")
+    assert shipped_model("rand", Target.MULTI_LAST, "state", models_dir=str(tmp_path)) == str(state_model)
+
+
+def test_export_main__serves_lets_plain_tapnet_pp_use_the_model_for_other_settings(exported, tmp_path):
+    net, _ = exported
+    path = tmp_path / "tapnet-pp-multi.pt"
+    export_actor(net, str(path), SETTING)
+    with pytest.raises(ValueError, match="no shipped tapnet\\+\\+ model for fix multi-all"):
+        shipped_model("fix", Target.MULTI_ALL, models_dir=str(tmp_path))
+    assert export_main([str(path), "--count", "1", "--serves", "fix-multi-all", "ppsg-multi-last"]) == 0
+    assert shipped_model("fix", Target.MULTI_ALL, models_dir=str(tmp_path)) == str(path)
+    assert shipped_model("ppsg", Target.MULTI_LAST, models_dir=str(tmp_path)) == str(path)
+    with pytest.raises(ValueError, match="no shipped tapnet\\+\\+ model for fix single"):
+        shipped_model("fix", Target.SINGLE, models_dir=str(tmp_path))
+    with pytest.raises(SystemExit):
+        export_main([str(path), "--serves", "fix-everything"])
+
+
+def test_exported_weights__give_back_the_whole_network_for_fine_tuning(exported):
+    net, path = exported
+    weights = exported_weights(str(path))
+    assert weights.keys() == net.state_dict().keys()
+    assert all(torch.equal(weights[k], v) for k, v in net.state_dict().items())

@@ -1,12 +1,17 @@
-"""The PPO trainer: advantage estimation, the environment pool's reward, and a tiny end-to-end run."""
+"""The trainer: advantage estimation, the environment pool's reward, search distillation, tiny runs."""
 import csv
 
 import numpy as np
+import pytest
 import torch
 
-from tapnet_policy import ppo
-from tapnet_policy.env import EnvConfig
+from tapnet_policy import expert_iteration, ppo
+from tapnet_policy.env import EnvConfig, TapEnv
 from tapnet_policy.env_pool import EnvPool
+from tapnet_policy.generators import generate, source_layout
+from tapnet_policy.instances import Instance
+from tapnet_policy.network import Actor, NetworkConfig, TapNetPP
+from tapnet_policy.search import search_pair
 from tapnet_policy.policy_io import load_policy
 from tapnet_policy.settings import Target
 
@@ -71,8 +76,53 @@ def test_tapnet_train__smoke_run_writes_checkpoint_log_curve_and_export_then_res
     assert ppo.main(common + ["--max-updates", "2", "--bc-minutes", "0.05", "--export", str(model)]) == 0
     assert {p.name for p in run.iterdir()} == {"checkpoint.pt", "best.pt", "log.csv", "curve.png"}
     assert load_policy(str(model)).meta["ppo_updates"] == 2
+    with open(run / "log.csv", "a", newline="") as f:  # logged after the checkpoint, then a crash
+        csv.DictWriter(f, ppo.LOG_FIELDS).writerow({"phase": "ppo", "update": 3, "minutes": 9})
     assert ppo.main(common + ["--max-updates", "3", "--resume"]) == 0
     with open(run / "log.csv", newline="") as f:
         rows = [r for r in csv.DictReader(f) if r["phase"] == "ppo"]
     assert [int(r["update"]) for r in rows] == [1, 2, 3]
     assert rows[1]["val_C"] and float(rows[1]["val_C"]) > 0
+
+
+def test_tapnet_train__search_distillation_follows_ppo_and_its_labels_are_valid_search_choices(tmp_path):
+    run, model = tmp_path / "run", tmp_path / "models" / "m.pt"
+    assert ppo.main(["--setting", "rand-single", "--boxes", "6", "--num-envs", "2", "--rollout-steps", "4",
+                     "--minibatch-size", "8", "--num-workers", "1", "--eval-every", "2",
+                     "--eval-instances", "2", "--run-dir", str(run), "--minutes", "5",
+                     "--distill-minutes", "4", "--max-updates", "1", "--max-distill-rounds", "2",
+                     "--distill-episodes", "2", "--export", str(model)]) == 0
+    with open(run / "log.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [(r["phase"], r["update"]) for r in rows] == [("ppo", "1"), ("distill", "1"), ("distill", "2")]
+    assert all(0 <= float(r["agreement"]) <= 1 and float(r["search_C"]) > 0 for r in rows[1:])
+    meta = load_policy(str(model)).meta
+    assert meta["distill_rounds"] == 2 and meta["distill_states"] == int(rows[-1]["steps"]) > 0
+    assert meta["command"].startswith("tapnet-train --setting rand-single")
+
+
+def test_expert_iteration__labels_are_the_search_choice_of_a_valid_pair():
+    net = TapNetPP(NetworkConfig(dim=16, heads=2))
+    job = expert_iteration.Job({k: v.clone() for k, v in net.state_dict().items()}, NetworkConfig(dim=16, heads=2),
+                               "rand", 6, EnvConfig(target=Target.MULTI_LAST), 3, [[5, 1]], [True])
+    out = expert_iteration.play(job)
+    assert len(out.states) == 6 and len(out.search_C) == 1 and out.argmax_C == []
+    env = TapEnv(job.config)
+    sizes = generate("rand", 6, np.random.default_rng([5, 1]))
+    env.reset(Instance("x", sizes, source_layout(sizes)))
+    scorer = Actor(net.eval())
+    for feats, (row, k) in out.states:
+        assert feats.valid[row, k]
+        j = int(feats.state_index[row])
+        assert (j, k) == search_pair(scorer, env, 3)
+        env.step(j, k)
+    assert env.done and env.metrics().C == out.search_C[0]
+
+
+def test_args__distillation_needs_pair_actions_and_a_budget_inside_the_run():
+    with pytest.raises(ValueError, match="needs --action pair"):
+        ppo.Args(action="state", distill_minutes=1, minutes=5)
+    with pytest.raises(ValueError, match="must be in"):
+        ppo.Args(distill_minutes=5, minutes=5)
+    with pytest.raises(ValueError, match="is not one of"):
+        ppo.Args(action="ems")

@@ -45,6 +45,22 @@ def _best(j, k, *keys_low_first):
     return int(j[order[0]]), int(k[order[0]])
 
 
+def greedy_ems_of_each_state(env: TapEnv) -> np.ndarray:
+    """``(n_states, M) bool``: of every box state's valid pairs, only the one Greedy EMS ranks first.
+
+    This is the placement rule of the TAP-Net baseline (paper sec. 4.2), whose network only chooses
+    the box state; Greedy EMS's own choice is the best of these.
+    """
+    j, k = np.nonzero(env.observation.valid)
+    best = np.zeros_like(env.observation.valid)
+    if len(j):
+        key = placement_keys(env, j, k)
+        order = np.lexsort((k, key["y"], key["x"], key["z"], key["top"], -key["step_C"], j))
+        first = order[np.r_[True, j[order][1:] != j[order][:-1]]]
+        best[j[first], k[first]] = True
+    return best
+
+
 class GreedyEMS:
     """Among all valid pairs, the highest step compactness; ties to the lowest resulting top, then
     the deepest-bottom-left corner (lowest z, then x, then y), then the lowest pair index."""

@@ -19,6 +19,7 @@ import sys
 import time
 
 import numpy as np
+import torch
 from tqdm import tqdm
 
 from .env import EnvConfig, TapEnv
@@ -39,7 +40,13 @@ def mean_sem(values) -> dict:
 
 
 def run_benchmark(instances, policy, config: EnvConfig, render_dir=None, progress=True) -> dict:
-    """Run ``policy`` on every instance; returns the result document (see the module docstring)."""
+    """Run ``policy`` on every instance; returns the result document (see the module docstring).
+
+    Decisions run on one torch thread, as the timing targets are stated: the networks are small,
+    and on a shared 2-core machine a second intra-op thread mostly waits for the other core (the
+    policy node measured a p95 of 750 ms with two threads under load against 10 ms with one).
+    """
+    torch.set_num_threads(1)
     env = TapEnv(config)
     rows, decision_ms = [], []
     for inst in tqdm(instances, desc=f"{policy.name} {config.target.value}", disable=not progress,

@@ -41,8 +41,9 @@ class Transition:
 class _Envs:
     """The environments of one worker."""
 
-    def __init__(self, kind: str, n_boxes: int, config: EnvConfig, seeds: list[tuple[int, ...]]):
-        self.kind, self.n_boxes = kind, n_boxes
+    def __init__(self, kind: str, n_boxes: int, config: EnvConfig, seeds: list[tuple[int, ...]],
+                 action: str):
+        self.kind, self.n_boxes, self.action = kind, n_boxes, action
         self.envs = [TapEnv(config) for _ in seeds]
         self.rngs = [np.random.default_rng(list(s)) for s in seeds]
         self.episodes = 0
@@ -52,7 +53,7 @@ class _Envs:
         sizes = generate(self.kind, self.n_boxes, self.rngs[e])
         self.envs[e].reset(Instance(f"train-{self.episodes}", sizes, source_layout(sizes)))
         self.episodes += 1
-        return features(self.envs[e])
+        return features(self.envs[e], self.action)
 
     def reset(self) -> list[Features]:
         return [self._new_episode(e) for e in range(len(self.envs))]
@@ -70,13 +71,13 @@ class _Envs:
                 out.append(Transition(self._new_episode(e), metrics.C - before, True,
                                       (metrics.C, metrics.N_t, metrics.delta_N_t)))
             else:
-                out.append(Transition(features(env), metrics.C - before, False, None))
+                out.append(Transition(features(env, self.action), metrics.C - before, False, None))
         return out
 
 
-def _worker(pipe, kind, n_boxes, config, seeds) -> None:
+def _worker(pipe, kind, n_boxes, config, seeds, action) -> None:
     torch.set_num_threads(1)
-    envs = _Envs(kind, n_boxes, config, seeds)
+    envs = _Envs(kind, n_boxes, config, seeds, action)
     while True:
         command, payload = pipe.recv()
         if command == "close":
@@ -88,14 +89,15 @@ class EnvPool:
     """``num_envs`` environments, split over ``num_workers`` processes (0: all in this process).
 
     Environment ``e`` draws its instances from ``np.random.default_rng([seed, 7, e])``, so a run is
-    reproducible whatever the number of workers.
+    reproducible whatever the number of workers. ``action`` is the features' (see
+    :data:`tapnet_policy.features.ACTIONS`).
     """
 
     def __init__(self, kind: str, n_boxes: int, config: EnvConfig, num_envs: int, num_workers: int,
-                 seed: int):
+                 seed: int, action: str = "pair"):
         seeds = [(seed, 7, e) for e in range(num_envs)]
         if num_workers == 0:
-            self._local = _Envs(kind, n_boxes, config, seeds)
+            self._local = _Envs(kind, n_boxes, config, seeds, action)
             return
         self._local = None
         chunks = np.array_split(np.arange(num_envs), num_workers)
@@ -104,7 +106,7 @@ class EnvPool:
         for chunk in chunks:
             ours, theirs = context.Pipe()
             proc = context.Process(target=_worker, daemon=True,
-                                   args=(theirs, kind, n_boxes, config, [seeds[e] for e in chunk]))
+                                   args=(theirs, kind, n_boxes, config, [seeds[e] for e in chunk], action))
             proc.start()
             self._pipes.append(ours)
             self._procs.append(proc)

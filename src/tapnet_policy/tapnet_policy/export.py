@@ -9,7 +9,9 @@ seed, minutes). ``manifest.json`` beside it lists every shipped model::
                               "seed", "training_minutes", ..., "benchmark": {...}}}}
 
 ``python -m tapnet_policy.export MODEL.pt`` runs the benchmark (``make_instances(source, 200, boxes,
-seed=0)``, argmax) and records the result in the manifest.
+seed=0)``, argmax) and records the result in the manifest; ``--serves KIND-TARGET ...`` records the
+other settings plain ``tapnet++`` / ``tapnet`` should use the model for (see
+:func:`tapnet_policy.policies.shipped_model`).
 """
 from __future__ import annotations
 
@@ -78,11 +80,20 @@ def main(argv=None) -> int:
                                 description="benchmark an exported model and record it in the manifest")
     p.add_argument("model")
     p.add_argument("--count", type=int, default=200)
+    p.add_argument("--serves", nargs="*", default=None, metavar="KIND-TARGET",
+                   help="settings besides its own that the shipped model is used for")
     args = p.parse_args(argv)
-    setting = read_manifest(manifest_path(args.model))["models"][os.path.basename(args.model)]["setting"]
+    entry = read_manifest(manifest_path(args.model))["models"][os.path.basename(args.model)]
+    setting = entry["setting"]
+    if args.serves is not None:
+        for name in args.serves:
+            kind, _, target = name.partition("-")
+            if kind not in ("fix", "rand", "ppsg") or target not in [t.value for t in Target]:
+                p.error(f"--serves {name!r} is not KIND-TARGET (e.g. fix-single, ppsg-multi-all)")
+        update_manifest(args.model, {"serves": sorted(args.serves)})
     instances = make_instances(setting["source"], args.count, setting["boxes"], seed=0)
-    doc = run_benchmark(instances, make_policy(f"tapnet++:{args.model}"),
-                        EnvConfig(target=Target(setting["target"])))
+    policy = ("tapnet:" if entry.get("action", "pair") == "state" else "tapnet++:") + args.model
+    doc = run_benchmark(instances, make_policy(policy), EnvConfig(target=Target(setting["target"])))
     summary = {key: {k: round(v, 4) if v is not None else None for k, v in stat.items()}
                for key, stat in doc["summary"].items()}
     update_manifest(args.model, {"benchmark": {

@@ -16,6 +16,7 @@ import torch
 
 from tapnet_perception.boxes import N_STATES
 
+from .baselines import greedy_ems_of_each_state
 from .env import TapEnv
 
 LAYOUT_VERSION = 1
@@ -70,8 +71,15 @@ class Features:
         return int(np.searchsorted(self.state_index, j))
 
 
-def features(env: TapEnv) -> Features:
-    """The network's view of ``env``'s current state (see :class:`Features`)."""
+ACTIONS = ("pair", "state")
+"""What a network chooses: a (box state, EMS) pair (TAP-Net++), or the box state alone with the EMS
+by the Greedy EMS rule (the TAP-Net baseline; its validity mask keeps one EMS per state)."""
+
+
+def features(env: TapEnv, action: str = "pair") -> Features:
+    """The network's view of ``env``'s current state (see :class:`Features`) for ``action``."""
+    if action not in ACTIONS:
+        raise ValueError(f"action {action!r} is not one of {ACTIONS}")
     obs = env.observation
     size = np.asarray(env.config.container_size, dtype=np.float32)
     volume = float(size.prod())
@@ -107,7 +115,8 @@ def features(env: TapEnv) -> Features:
                       np.broadcast_to(packed[None] / volume, shape)], axis=-1)
     return Features(boxes=boxes.astype(np.float32), precedence=prec.astype(np.float32),
                     states=states, box_index=np.repeat(np.arange(nb), N_STATES),
-                    ems=ems.astype(np.float32), valid=obs.valid[rows], pairs=pairs.astype(np.float32),
+                    ems=ems.astype(np.float32), pairs=pairs.astype(np.float32),
+                    valid=(obs.valid if action == "pair" else greedy_ems_of_each_state(env))[rows],
                     global_=global_, state_index=rows)
 
 

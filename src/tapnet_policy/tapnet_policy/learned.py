@@ -22,22 +22,33 @@ def no_feasible_placement() -> ValueError:
     return ValueError("no feasible placement: the state has no valid (box state, EMS) pair")
 
 
-def argmax_pair(scorer: Scorer, feats: Features) -> tuple[int, int]:
-    """The environment pair ``(j, k)`` with the highest logit; never a random or invalid one."""
-    if not feats.valid.any():
+def argmax_pairs(scorer: Scorer, batch: list[Features]) -> list[tuple[int, int]]:
+    """The environment pair ``(j, k)`` with the highest logit of each state, in one network call.
+
+    Never a random or invalid pair: a state without a valid pair raises
+    :func:`no_feasible_placement`.
+    """
+    if not all(f.valid.any() for f in batch):
         raise no_feasible_placement()
     with torch.no_grad():
-        logits = scorer(**collate([feats]))[0]
-    row, k = divmod(int(torch.argmax(logits)), feats.valid.shape[1])
-    return feats.env_action(row, k)
+        flat = torch.argmax(scorer(**collate(batch)), dim=1)
+    m = max(len(f.ems) for f in batch)  # the batch pads every state to m EMS
+    return [f.env_action(*divmod(int(a), m)) for f, a in zip(batch, flat)]
+
+
+def argmax_pair(scorer: Scorer, feats: Features) -> tuple[int, int]:
+    """:func:`argmax_pairs` of one state."""
+    return argmax_pairs(scorer, [feats])[0]
 
 
 class NetworkPolicy:
-    """Benchmark policy of a scorer with argmax decoding (``name`` as given)."""
+    """Benchmark policy of a scorer with argmax decoding (``name`` as given); ``action`` says what
+    the scorer chooses (:data:`tapnet_policy.features.ACTIONS`)."""
 
-    def __init__(self, scorer: Scorer, name: str):
+    def __init__(self, scorer: Scorer, name: str, action: str = "pair"):
         self.scorer = scorer
         self.name = name
+        self.action = action
 
     def select(self, env: TapEnv) -> tuple[int, int]:
-        return argmax_pair(self.scorer, features(env))
+        return argmax_pair(self.scorer, features(env, self.action))

@@ -6,6 +6,8 @@
   and target setting (both must then be given).
 - ``tapnet++-search[:PATH][@K]``: the same model with rollout search over its top ``K`` pairs
   (:mod:`tapnet_policy.search`, default ``K`` = 4).
+- ``tapnet[:PATH]``: the TAP-Net baseline (paper sec. 4.2), a model trained with ``--action state``:
+  it chooses the box state, the Greedy EMS rule places it.
 """
 from __future__ import annotations
 
@@ -16,7 +18,7 @@ from .baselines import GreedyEMS, LowestTop, RandomPolicy
 from .env import TapEnv
 from .export import read_manifest
 from .learned import NetworkPolicy
-from .policy_io import load_policy
+from .policy_io import ModelFileError, load_policy
 from .search import RolloutSearch
 from .settings import Target
 
@@ -30,22 +32,36 @@ class Policy(Protocol):
 
 
 HEURISTICS = {"greedy-ems": GreedyEMS, "lowest-top": LowestTop, "random": RandomPolicy}
-LEARNED = ("tapnet++", "tapnet++-search")
+LEARNED = {"tapnet++": "pair", "tapnet++-search": "pair", "tapnet": "state"}
+"""Learned policy names and the action their model must have been trained for."""
 SEARCH_BUDGET = 4
 """Default ``K`` of ``tapnet++-search``."""
-MODELS_DIR = os.path.normpath(os.path.join(os.path.dirname(__file__), "..", "..", "..", "models"))
-"""The repository's ``models/`` folder, where the shipped models and their manifest lie."""
+MODELS_DIR = os.environ.get("TAPNET_MODELS_DIR") or os.path.normpath(
+    os.path.join(os.path.dirname(__file__), "..", "..", "..", "models"))
+"""Where the shipped models and their manifest lie: ``$TAPNET_MODELS_DIR`` when set (an installed
+workspace, e.g. the Docker image), else the repository's ``models/`` beside this source tree."""
 
 
-def shipped_model(source: str, target: Target, models_dir: str = MODELS_DIR) -> str:
-    """Path of the shipped model for ``source`` and ``target``; ``ValueError`` if there is none."""
+def shipped_model(source: str, target: Target, action: str = "pair", models_dir: str = MODELS_DIR) -> str:
+    """Path of the shipped model for ``source``, ``target`` and ``action``; ``ValueError`` if none.
+
+    A model trained for exactly this setting wins; else one whose manifest entry lists the setting
+    (``"KIND-TARGET"``) under ``serves``: a model trained on one setting that was benchmarked on
+    others and kept for them (``python -m tapnet_policy.export MODEL --serves ...``).
+    """
     manifest = os.path.join(models_dir, "manifest.json")
-    models = read_manifest(manifest)["models"]
-    for name, entry in sorted(models.items()):
-        if entry["setting"]["source"] == source and entry["setting"]["target"] == target.value:
+    models = sorted((name, entry) for name, entry in read_manifest(manifest)["models"].items()
+                    if entry.get("action", "pair") == action)
+    wanted = f"{source}-{target.value}"
+    for name, entry in models:
+        if f"{entry['setting']['source']}-{entry['setting']['target']}" == wanted:
             return os.path.join(models_dir, name)
-    raise ValueError(f"no shipped tapnet++ model for {source} {target.value} in {manifest}; "
-                     f"give one as tapnet++:PATH")
+    for name, entry in models:
+        if wanted in entry.get("serves", []):
+            return os.path.join(models_dir, name)
+    policy = next(name for name, a in LEARNED.items() if a == action)
+    raise ValueError(f"no shipped {policy} model for {source} {target.value} in {manifest}; "
+                     f"give one as {policy}:PATH")
 
 
 def make_policy(spec: str, seed: int = 0, target: Target | None = None,
@@ -66,11 +82,18 @@ def make_policy(spec: str, seed: int = 0, target: Target | None = None,
         if not artifact:
             if target is None or source is None:
                 raise ValueError(f"policy {name!r} without a model file needs the source and target")
-            artifact = shipped_model(source, Target(target))
+            artifact = shipped_model(source, Target(target), LEARNED[name])
         scorer = load_policy(artifact)
-        return NetworkPolicy(scorer, spec) if name == "tapnet++" else RolloutSearch(scorer, budget, spec)
+        trained_for = scorer.meta.get("action", "pair")
+        if trained_for != LEARNED[name]:
+            raise ModelFileError(f"{artifact}: trained to choose a {trained_for!r}, but policy {name!r} "
+                                 f"needs a model that chooses a {LEARNED[name]!r} (see --action of tapnet-train)")
+        if name == "tapnet++-search":
+            return RolloutSearch(scorer, budget, spec)
+        return NetworkPolicy(scorer, spec, LEARNED[name])
     if name not in HEURISTICS:
-        known = sorted(HEURISTICS) + ["tapnet++[:MODEL.pt]", "tapnet++-search[:MODEL.pt][@K]"]
+        known = sorted(HEURISTICS) + ["tapnet++[:MODEL.pt]", "tapnet++-search[:MODEL.pt][@K]",
+                                      "tapnet[:MODEL.pt]"]
         raise ValueError(f"unknown policy {name!r}; known: {', '.join(known)}")
     if artifact:
         raise ValueError(f"policy {name!r} takes no artifact, got {artifact!r}")

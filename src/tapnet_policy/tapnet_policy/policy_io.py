@@ -52,3 +52,10 @@ def load_policy(path: str) -> LoadedActor:
                              f"{LAYOUT_VERSION}; retrain or use a matching tapnet_policy")
     module.eval()
     return LoadedActor(module, meta)
+
+
+def exported_weights(path: str) -> dict:
+    """The full network's state dict (actor and critic) inside the exported model at ``path``,
+    for fine-tuning; ``ModelFileError`` as :func:`load_policy`."""
+    actor = load_policy(path)._module
+    return {name.removeprefix("net."): value for name, value in actor.state_dict().items()}

@@ -29,12 +29,14 @@ from tqdm import tqdm
 
 from .bench import run_benchmark
 from .env import EnvConfig
+from . import expert_iteration
 from .env_pool import EnvPool
 from .export import export_actor
-from .features import collate
+from .features import ACTIONS, collate
 from .instances import make_instances
 from .learned import NetworkPolicy
 from .network import Actor, NetworkConfig, TapNetPP
+from .policy_io import exported_weights
 from .settings import Target
 
 
@@ -78,6 +80,21 @@ class Args:
     """Gradient norm clip."""
     bc_minutes: float = 0.0
     """Behaviour cloning of Greedy EMS before PPO, minutes (0: none)."""
+    distill_minutes: float = 0.0
+    """Search distillation after PPO, minutes, out of ``minutes`` (0: none; see
+    :mod:`tapnet_policy.expert_iteration`)."""
+    distill_k: int = 4
+    """Candidates of the rollout search that labels the distillation states."""
+    distill_episodes: int = 32
+    """Episodes played per distillation round."""
+    distill_buffer: int = 20000
+    """Most recent labelled states kept for the distillation's gradient steps."""
+    distill_reuse: int = 4
+    """Gradient steps per round = ``distill_reuse`` x new states / ``minibatch_size``."""
+    distill_learning_rate: float = 1e-4
+    """Adam step size of the distillation."""
+    max_distill_rounds: int = 0
+    """Stop the distillation after this many rounds as well (0: only the time budget counts)."""
     eval_every: int = 20
     """Validate (argmax) and checkpoint every this many updates."""
     eval_instances: int = 50
@@ -90,12 +107,28 @@ class Args:
     """Attention heads."""
     feasibility: bool = True
     """Use the feasibility branch (off: the ablation)."""
+    constrained_ems: bool = True
+    """Offer the paper's constrained EMS besides the original ones (off: the ablation)."""
+    action: str = "pair"
+    """``pair``: TAP-Net++; ``state``: the TAP-Net baseline, which chooses the box state and places
+    it by the Greedy EMS rule (:data:`tapnet_policy.features.ACTIONS`)."""
     run_dir: str = "runs/rand-single"
     """Folder of the checkpoints, log and curve."""
+    init_from: str = ""
+    """Start from this exported model (e.g. a shipped ``models/*.pt``) instead of a fresh network:
+    fine-tuning a model to a new setting. The manifest records it."""
     resume: bool = False
     """Continue from ``run_dir/checkpoint.pt`` until the total budget is spent."""
     export: str = ""
     """After training, export the best actor to this ``.pt`` path and add it to the manifest."""
+
+    def __post_init__(self):
+        if self.action not in ACTIONS:
+            raise ValueError(f"--action {self.action!r} is not one of {ACTIONS}")
+        if self.action == "state" and self.distill_minutes > 0:
+            raise ValueError("search distillation ranks (box state, EMS) pairs; it needs --action pair")
+        if not 0 <= self.distill_minutes < self.minutes:
+            raise ValueError(f"--distill-minutes {self.distill_minutes} must be in [0, --minutes)")
 
     @property
     def source(self) -> str:
@@ -106,12 +139,17 @@ class Args:
         return Target(self.setting.split("-", 1)[1])
 
     @property
+    def env_config(self) -> EnvConfig:
+        return EnvConfig(target=self.target, constrained_ems=self.constrained_ems)
+
+    @property
     def batch_size(self) -> int:
         return self.num_envs * self.rollout_steps
 
 
 LOG_FIELDS = ["phase", "update", "steps", "minutes", "train_C", "loss", "value_loss", "entropy",
-              "approx_kl", "clip_fraction", "val_C", "val_N_t", "val_delta_N_t"]
+              "approx_kl", "clip_fraction", "val_C", "val_N_t", "val_delta_N_t", "search_C", "agreement"]
+"""Columns of ``log.csv``; a distillation row's ``train_C`` is of the episodes played by argmax."""
 
 
 def parse_args(argv=None) -> Args:
@@ -129,7 +167,7 @@ def parse_args(argv=None) -> Args:
 def validate(net: TapNetPP, args: Args, instances) -> dict:
     """Argmax benchmark summary (``C``, ``N_t``, ``delta_N_t`` means) on the validation set."""
     net.eval()
-    doc = run_benchmark(instances, NetworkPolicy(Actor(net), "val"), EnvConfig(target=args.target),
+    doc = run_benchmark(instances, NetworkPolicy(Actor(net), "val", args.action), args.env_config,
                         progress=False)
     net.train()
     return {key: doc["summary"][key]["mean"] for key in ("C", "N_t", "delta_N_t")}
@@ -224,18 +262,27 @@ def gae(rewards, values, dones, last_value, gamma, lam):
     return advantages, advantages + values
 
 
+CURVES = (("ppo", "train_C", "PPO episodes (sampled)"),
+          ("distill", "train_C", "distillation episodes (argmax)"),
+          ("distill", "search_C", "distillation episodes (search)"),
+          (None, "val_C", "validation (argmax)"))
+"""What the training curve draws: ``(phase or None for all, column, label)``."""
+
+
 def plot_curve(csv_path: str, png_path: str) -> None:
-    """Training ``C`` (episodes of each update) and validation ``C`` against minutes."""
+    """Training ``C`` of each phase's episodes and validation ``C`` against minutes."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     with open(csv_path, newline="") as f:
-        rows = [r for r in csv.DictReader(f) if r["phase"] == "ppo"]
+        rows = [r for r in csv.DictReader(f) if r["phase"] != "bc"]
     fig, ax = plt.subplots(figsize=(6, 4))
-    for key, label in (("train_C", "training episodes (sampled)"), ("val_C", "validation (argmax)")):
-        points = [(float(r["minutes"]), float(r[key])) for r in rows if r[key]]
+    for phase, key, label in CURVES:
+        points = [(float(r["minutes"]), float(r[key])) for r in rows
+                  if r.get(key) and phase in (None, r["phase"])]
         if points:
-            ax.plot(*zip(*points), label=label, marker="." if key == "val_C" else None)
+            ax.plot(*zip(*points), label=label, marker="." if key == "val_C" else None,
+                    lw=1.5 if key == "val_C" else 0.8)
     ax.set_xlabel("minutes")
     ax.set_ylabel("compactness C")
     ax.legend()
@@ -245,28 +292,46 @@ def plot_curve(csv_path: str, png_path: str) -> None:
     plt.close(fig)
 
 
-def train(args: Args) -> dict:
-    """Run the training that ``args`` describes; returns the best validation summary."""
+def logged_until(csv_path: str, state: dict) -> list[dict]:
+    """The log rows up to the checkpoint ``state``: what a run logged after its last checkpoint
+    (it stopped or crashed before the next) is not part of the history a resume continues."""
+    last = {"bc": float("inf"), "ppo": state["update"], "distill": state["distill_rounds"]}
+    with open(csv_path, newline="") as f:
+        return [r for r in csv.DictReader(f) if int(r["update"]) <= last[r["phase"]]]
+
+
+def train(args: Args, argv: list[str] | None = None) -> dict:
+    """Run the training that ``args`` (parsed from ``argv``, default ``sys.argv``) describes; returns
+    the best validation summary. The manifest entry lists the commands of the run and its resumes."""
     torch.set_num_threads(1)
     torch.manual_seed(args.seed)
     np.random.seed(args.seed)
     os.makedirs(args.run_dir, exist_ok=True)
     paths = {name: os.path.join(args.run_dir, name) for name in
              ("checkpoint.pt", "best.pt", "log.csv", "curve.png")}
-    net = TapNetPP(NetworkConfig(dim=args.dim, heads=args.heads, feasibility=args.feasibility))
+    network = NetworkConfig(dim=args.dim, heads=args.heads, feasibility=args.feasibility)
+    net = TapNetPP(network)
     optimizer = torch.optim.Adam(net.parameters(), lr=args.learning_rate, eps=1e-5)
-    state = {"update": 0, "steps": 0, "minutes": 0.0, "best": None, "bc_done": False}
+    state = {"update": 0, "steps": 0, "minutes": 0.0, "best": None, "bc_done": False,
+             "distill_rounds": 0, "distill_samples": 0, "commands": []}
+    if args.init_from and not args.resume:
+        net.load_state_dict(exported_weights(args.init_from))
     if args.resume:
         ckpt = torch.load(paths["checkpoint.pt"], weights_only=False)
         net.load_state_dict(ckpt["model"])
         optimizer.load_state_dict(ckpt["optimizer"])
-        state = ckpt["state"]
+        state.update(ckpt["state"])
+    state["commands"] = state["commands"] + [
+        "tapnet-train " + " ".join(shlex.quote(a) for a in (sys.argv[1:] if argv is None else argv))]
     start = time.time() - 60 * state["minutes"]
     deadline = start + 60 * args.minutes
-    log_file = open(paths["log.csv"], "a" if args.resume else "w", newline="")
+    ppo_deadline = deadline - 60 * args.distill_minutes
+    kept = logged_until(paths["log.csv"], state) if args.resume else []
+    log_file = open(paths["log.csv"], "w", newline="")
     writer = csv.DictWriter(log_file, LOG_FIELDS)
-    if not args.resume:
-        writer.writeheader()
+    writer.writeheader()
+    writer.writerows(kept)
+    log_file.flush()  # a crash before the first new row must not lose the history
 
     def log(row):
         writer.writerow({"minutes": f"{(time.time() - start) / 60:.3f}", **row})
@@ -276,7 +341,7 @@ def train(args: Args) -> dict:
         """Validate, keep the model if it is the best so far, save the checkpoint; the summary."""
         val = validate(net, args, val_set)
         if state["best"] is None or val["C"] > state["best"]["C"]:
-            state["best"] = {**val, "update": state["update"]}
+            state["best"] = {**val, "update": state["update"], "distill_round": state["distill_rounds"]}
             torch.save(net.state_dict(), paths["best.pt"])
         state["minutes"] = (time.time() - start) / 60
         torch.save({"model": net.state_dict(), "optimizer": optimizer.state_dict(), "state": state,
@@ -284,8 +349,8 @@ def train(args: Args) -> dict:
         return val
 
     val_set = make_instances(args.source, args.eval_instances, args.boxes, args.eval_seed)
-    pool = EnvPool(args.source, args.boxes, EnvConfig(target=args.target), args.num_envs,
-                   args.num_workers, args.seed)
+    pool = EnvPool(args.source, args.boxes, args.env_config, args.num_envs,
+                   args.num_workers, args.seed, args.action)
     try:
         if args.bc_minutes > 0 and not state["bc_done"]:
             behaviour_clone(net, optimizer, pool, args, min(deadline, start + 60 * args.bc_minutes), log)
@@ -293,7 +358,8 @@ def train(args: Args) -> dict:
         feats = pool.reset()
         progress = tqdm(total=int(60 * args.minutes), initial=int(time.time() - start), unit="s",
                         desc=f"ppo {args.setting}")
-        while time.time() < deadline and (args.max_updates == 0 or state["update"] < args.max_updates):
+        while (time.time() < ppo_deadline and state["distill_rounds"] == 0
+               and (args.max_updates == 0 or state["update"] < args.max_updates)):
             batch, rows_k, logprobs, values, rewards, dones, finals = [], [], [], [], [], [], []
             for _ in range(args.rollout_steps):
                 with torch.no_grad():
@@ -326,6 +392,15 @@ def train(args: Args) -> dict:
             log(row)
             progress.update(int(time.time() - start) - progress.n)
             progress.set_postfix(C=row["train_C"], val=(state["best"] or {}).get("C"))
+        if args.distill_minutes > 0:
+            progress.set_description(f"distill {args.setting}")
+
+            def show(row):
+                progress.update(int(time.time() - start) - progress.n)
+                progress.set_postfix(C=row["train_C"], search=row["search_C"],
+                                     val=(state["best"] or {}).get("C"))
+            expert_iteration.run_phase(net, network, optimizer, args, state, deadline, log, checkpoint,
+                                       show)
         progress.close()
     finally:
         pool.close()
@@ -337,16 +412,20 @@ def train(args: Args) -> dict:
         net.load_state_dict(torch.load(paths["best.pt"]))
         export_actor(net, args.export, {
             "setting": {"source": args.source, "target": args.target.value, "boxes": args.boxes},
-            "command": "tapnet-train " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
+            "command": " && ".join(state["commands"]),
             "seed": args.seed, "training_minutes": round(state["minutes"], 2),
             "behaviour_cloning_minutes": args.bc_minutes, "ppo_updates": state["update"],
-            "ppo_transitions": state["steps"], "validation": state["best"],
-            "network": {"dim": args.dim, "heads": args.heads, "feasibility": args.feasibility}})
+            "ppo_transitions": state["steps"], "distill_minutes": args.distill_minutes,
+            "distill_k": args.distill_k, "distill_rounds": state["distill_rounds"],
+            "distill_states": state["distill_samples"], "validation": state["best"],
+            "network": {"dim": args.dim, "heads": args.heads, "feasibility": args.feasibility},
+            "action": args.action, "constrained_ems": args.constrained_ems,
+            "initialised_from": args.init_from or None})
     return state["best"]
 
 
 def main(argv=None) -> int:
-    best = train(parse_args(argv))
+    best = train(parse_args(argv), argv)
     print(f"best validation: {best}")
     return 0
 

@@ -13,7 +13,7 @@ import torch
 
 from .env import TapEnv
 from .features import collate, features
-from .learned import Scorer, argmax_pair, no_feasible_placement
+from .learned import Scorer, argmax_pairs, no_feasible_placement
 
 
 def top_pairs(scorer: Scorer, env: TapEnv, k: int) -> list[tuple[int, int]]:
@@ -27,16 +27,39 @@ def top_pairs(scorer: Scorer, env: TapEnv, k: int) -> list[tuple[int, int]]:
     return [feats.env_action(*divmod(int(a), feats.valid.shape[1])) for a in best]
 
 
-def rollout_score(scorer: Scorer, env: TapEnv) -> tuple[float, float]:
-    """Pack ``env`` (a copy) to the end by argmax; the sort key ``(-N_t, C)`` of the final state."""
-    while not env.done:
-        env.step(*argmax_pair(scorer, features(env)))
+def final_key(env: TapEnv) -> tuple[float, float]:
+    """The sort key of a finished episode: in the multi settings fewest containers first, then ``C``."""
     m = env.metrics()
     return (-m.N_t if env.config.target.multi else 0, m.C)
 
 
+def rollout_scores(scorer: Scorer, envs: list[TapEnv]) -> list[tuple[float, float]]:
+    """Pack every environment (copies: they are consumed) to the end by argmax; their final keys.
+
+    The rollouts advance in lockstep, so each step is one batched network call for all of them.
+    """
+    while live := [env for env in envs if not env.done]:
+        for env, pair in zip(live, argmax_pairs(scorer, [features(env) for env in live])):
+            env.step(*pair)
+    return [final_key(env) for env in envs]
+
+
+def search_pair(scorer: Scorer, env: TapEnv, k: int) -> tuple[int, int]:
+    """The best of the top-``k`` pairs by their argmax rollouts (ties to the higher logit)."""
+    candidates = top_pairs(scorer, env, k)
+    if len(candidates) == 1:
+        return candidates[0]
+    trials = []
+    for pair in candidates:
+        trial = copy.deepcopy(env)
+        trial.step(*pair)
+        trials.append(trial)
+    scores = rollout_scores(scorer, trials)
+    return candidates[max(range(len(candidates)), key=lambda i: (scores[i], -i))]
+
+
 class RolloutSearch:
-    """Benchmark policy: the best of ``k`` argmax rollouts (ties to the higher logit)."""
+    """Benchmark policy: the best of ``k`` argmax rollouts (:func:`search_pair`)."""
 
     def __init__(self, scorer: Scorer, k: int, name: str):
         if k < 1:
@@ -44,12 +67,4 @@ class RolloutSearch:
         self.scorer, self.k, self.name = scorer, k, name
 
     def select(self, env: TapEnv) -> tuple[int, int]:
-        candidates = top_pairs(self.scorer, env, self.k)
-        if len(candidates) == 1:
-            return candidates[0]
-        scores = []
-        for pair in candidates:
-            trial = copy.deepcopy(env)
-            trial.step(*pair)
-            scores.append(rollout_score(self.scorer, trial))
-        return candidates[max(range(len(candidates)), key=lambda i: (scores[i], -i))]
+        return search_pair(self.scorer, env, self.k)
