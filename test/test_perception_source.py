@@ -95,3 +95,20 @@ def test_perceive_source__bad_input_is_a_status_not_a_crash(frame, message):
     result = perceive_source(frame)
     assert result.status.startswith("bad_input:") and message in result.status
     assert result.boxes == []
+
+
+def test_perceive_source__box_on_a_larger_box_stands_on_its_top_not_on_the_table():
+    lower = on_table((0.30, 0.26, 0.10), 0.0, -0.45, rgb=(60, 120, 200))
+    upper = SyntheticBox((0.16, 0.12, 0.08), pose((0.02, -0.44, TABLE_Z + 0.14)), rgb=(220, 60, 60))
+    result = perceive(lower, upper)
+    top = max(result.boxes, key=lambda b: b.world_T_box[2, 3])
+    np.testing.assert_allclose(top.size, [0.16, 0.12, 0.08], atol=0.003)
+    assert top.uncertain.tolist() == [False, False, True]
+
+
+def test_perceive_source__depth_noise_of_a_far_sensor_still_gives_the_box():
+    frame = render([on_table((0.20, 0.12, 0.10), 0.02, -0.43, yaw_deg=30)], K, WORLD_T_CAMERA, TABLE_Z)
+    noise = np.random.default_rng(0).normal(0.0, 0.005, frame.depth.shape).astype(np.float32)  # 5 mm
+    result = perceive_source(RgbdFrame(frame.color, frame.depth + noise, K, WORLD_T_CAMERA, TABLE_Z))
+    assert result.status == "ok" and len(result.boxes) == 1
+    np.testing.assert_allclose(result.boxes[0].size[:2], [0.20, 0.12], atol=0.004)

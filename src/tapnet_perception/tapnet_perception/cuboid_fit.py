@@ -9,12 +9,14 @@ is expressed in that frame; X and Y span the union of the faces' extents. The to
 position is seen for sure; the bottom is found in this order:
 
 1. a side face reaching down to the support plane: the box stands on it, height known;
-2. the support plane under the lowest top corner when the surroundings just outside the footprint
-   are mostly the support plane too (a box standing on the table, its sides hidden);
-3. otherwise the median depth of the surroundings just outside the footprint (the box or table it
-   rests on), never less than what the side faces show.
+2. the highest *level* in the ring just outside the footprint, a depth below the top that at least
+   ``level_fraction`` of the ring shares (the top of a box it may rest on), never above what the side
+   faces show; a median of the whole ring, as before, mixed the table seen past an overhang with the
+   box underneath and gave heights between the two;
+3. otherwise the support plane under the lowest top corner (a box standing on the table, sides hidden).
 
-Cases 2 and 3 flag Z ``uncertain``; X or Y are flagged when a side of the top is open (cut by the image
+``hidden_extents`` then revises cases 2 and 3 with the other boxes of the frame. Cases 2 and 3 flag Z
+``uncertain``; X or Y are flagged when a side of the top is open (cut by the image
 border, a hole or an occluder) and no side face closes it.
 """
 from __future__ import annotations
@@ -42,8 +44,8 @@ class CuboidConfig:
     """... and end this far outside it."""
     support_tolerance_m: float = 0.006
     """Heights within this of each other are one level (side face bottom vs support, ring vs support)."""
-    support_fraction: float = 0.5
-    """Case 2 of the module docstring needs at least this fraction of the surroundings on the support."""
+    level_fraction: float = 0.25
+    """A surface around a footprint is a level the box may stand on when this fraction of the ring lies on it."""
 
 
 @dataclass(frozen=True)
@@ -60,6 +62,12 @@ class Cuboid:
     """The top is cut by the image border or a hole in the depth: the box is only partly in view."""
     occluded: bool
     """Something in front hides part of the top."""
+    open_sides: np.ndarray
+    """(2, 2) bool ``[axis, side]``: the top's side at ``-X``/``-Y`` (0) or ``+X``/``+Y`` (1) is not a seen
+    edge (the border, a hole or an occluder ends the view there) and no side face closes it."""
+    seen_top_centre: np.ndarray
+    """(3,) centre of the rectangle fitted to the seen part of the top (m); estimates of hidden extents
+    move the cuboid, not this."""
     faces: tuple[int, ...]
     """Indices of the faces (into the segmentation's list) the box was fitted to; the top first."""
 
@@ -126,7 +134,8 @@ def fit_cuboid(group: list[int], rectangles: list[FaceRectangle], face_points: l
     world_T_box[:3, 3] = axes.T @ centre_local
     uncertain = np.array([not closed[0].all(), not closed[1].all(), not z_certain])
     return Cuboid(world_T_box=world_T_box, size=size, uncertain=uncertain, truncated=rect.cut_by_border,
-                  occluded=bool(rect.open_sides.any() and not rect.cut_by_border),
+                  occluded=bool(rect.open_sides.any() and not rect.cut_by_border), open_sides=~closed,
+                  seen_top_centre=rect.centre,
                   faces=(top, *[k for k in group if k != top]))
 
 
@@ -146,8 +155,20 @@ def _height(rect, axes, lo, hi, top_height, side_depth, surroundings, support_z,
             & (below > config.support_tolerance_m))
     if not ring.any():
         return max(side_depth, to_support), False
-    on_support = np.mean(np.abs(surroundings[ring, 2] - support_z) < config.support_tolerance_m)
-    if on_support >= config.support_fraction:
-        return to_support, False
-    return float(np.clip(max(np.median(below[ring]), side_depth), 0.0, to_support)), False
+    return _highest_level(below[ring], side_depth, to_support, config), False
 
+
+def _highest_level(below: np.ndarray, side_depth: float, to_support: float, config) -> float:
+    """Depth under the top (m) of the highest surface in the ring around a footprint, or of the support.
+
+    ``below`` ``(m,)``: how far each ring point lies under the top. A *level* is a depth that at least
+    ``level_fraction`` of the ring shares (within ``support_tolerance_m``); the highest level that is not
+    above what the side faces show is taken, else the support plane under the lowest corner.
+    """
+    tol = config.support_tolerance_m
+    candidates = np.sort(below[(below >= side_depth - tol) & (below < to_support - tol)])
+    count = np.searchsorted(candidates, candidates + tol, side="right") - np.searchsorted(candidates, candidates - tol)
+    levels = candidates[count >= config.level_fraction * len(below)]
+    if not len(levels):
+        return to_support
+    return float(np.median(candidates[np.abs(candidates - levels[0]) <= tol]))

@@ -72,8 +72,9 @@ def score_source_scene(seed: int, look: str, noise: bool, n_boxes: int) -> dict:
     sizes = np.array([b.size for b in result.boxes]).reshape(-1, 3)
     poses = np.array([b.world_T_box for b in result.boxes]).reshape(-1, 4, 4)
     truncated = np.array([b.truncated for b in result.boxes], bool)
-    free = scoring.free_tops(true_sizes, true_poses, box_ids, frame.depth, frame.K, frame.world_T_camera)
-    matched = scoring.match(true_sizes, true_poses, poses)
+    free = scoring.free_tops(true_sizes, true_poses, box_ids, frame.K, frame.world_T_camera)
+    matched = scoring.match(true_sizes, true_poses, [b.seen_top_centre for b in result.boxes],
+                             poses[:, :3, 2])
     seen_errors, estimated_errors, yaw, tilt = [], [], [], []
     for k, t in enumerate(matched):
         if t >= 0 and free[t]:

@@ -4,9 +4,18 @@ Kept apart from the benchmark driver so that it needs no simulator: ground truth
 (sizes ``(n, 3)`` m, poses ``(n, 4, 4)``, a per-pixel box-id image).
 
 * A box has a *free top* when at least ``FREE_TOP_FRACTION`` of a grid of points on its most upward face
-  project into the image onto its own pixels at the right depth (nothing in front, inside the view).
-* A detection is *correct* when its centre lies inside a true box (grown by ``MATCH_MARGIN_M``); each true
-  box takes at most one detection, the nearest. Precision counts correct detections among all
+  project into the image onto its own pixels (nothing in front, inside the view). The segmentation alone
+  decides it: a box cannot hide its own upward face from a camera above it, and the measured depth is
+  not ground truth. (Comparing the measured depth with each point's depth to 5 mm, as before, counted
+  no box free once the depth noise, about 5 mm at the source camera's 1.7 m, was on.)
+* A detection is *correct* when the centre of the seen part of its top, just under the surface
+  (``TOP_PROBE_DEPTH_M``), lies inside a true box (grown by ``MATCH_MARGIN_M``); each true box takes at
+  most one detection, the nearest. The seen top is what a detection is made of; the cuboid's centre also
+  depends on its hidden extents (estimated down to whatever it rests on, or under what covers it), and
+  matching by the centre let a wrong hidden height move a correct top's match into the box underneath,
+  turning one estimate error into a miss, a false detection and a wrongly attributed set of precedence
+  edges. Hidden extents are scored where they matter, in the
+  precedence edges and in ``estimated`` extent errors. Precision counts correct detections among all
   detections not cut by the image border; recall counts free-top boxes that got a detection.
 * Size error compares each detected extent with the true extent of the axis it is most parallel to; yaw
   error is the angle between the detected X axis and that true axis, in the top plane, modulo 180 degrees
@@ -24,15 +33,18 @@ from .precedence import AB_KINDS
 FREE_TOP_FRACTION = 0.95
 """Share of a top's sample points that must be seen for the top to count as free."""
 MATCH_MARGIN_M = 0.01
-"""A detection's centre may lie this far outside the true box and still match it (m)."""
-DEPTH_AGREEMENT_M = 0.005
-"""A sample point is seen when the measured depth at its pixel is within this of its own (m)."""
+"""A detection's top centre may lie this far outside the true box and still match it (m)."""
+TOP_PROBE_DEPTH_M = 0.005
+"""A detection is matched by the point this far under the centre of its top face (m)."""
 
 
-def free_tops(sizes, poses, box_ids, depth, K, world_T_camera) -> np.ndarray:
-    """``(n,)`` bool: which true boxes show their whole most upward face to the camera."""
+def free_tops(sizes, poses, box_ids, K, world_T_camera) -> np.ndarray:
+    """``(n,)`` bool: which true boxes show their whole most upward face to the camera.
+
+    ``box_ids`` ``(H, W)``: the true box seen at each pixel, -1 none.
+    """
     camera_T_world = np.linalg.inv(world_T_camera)
-    height, width = depth.shape
+    height, width = box_ids.shape
     grid = (np.arange(8) + 0.5) / 8 - 0.5
     free = np.zeros(len(sizes), bool)
     for k, (size, pose) in enumerate(zip(sizes, poses)):
@@ -47,21 +59,24 @@ def free_tops(sizes, poses, box_ids, depth, K, world_T_camera) -> np.ndarray:
         v = np.rint(K[1, 1] * camera[:, 1] / camera[:, 2] + K[1, 2]).astype(int)
         inside = (u >= 0) & (u < width) & (v >= 0) & (v < height)
         seen = np.zeros(64, bool)
-        seen[inside] = (box_ids[v[inside], u[inside]] == k) & (
-            np.abs(depth[v[inside], u[inside]] - camera[inside, 2]) < DEPTH_AGREEMENT_M)
+        seen[inside] = box_ids[v[inside], u[inside]] == k
         free[k] = seen.mean() >= FREE_TOP_FRACTION
     return free
 
 
-def match(true_sizes, true_poses, detected_poses) -> np.ndarray:
-    """``(m,)`` int: the true box each detection matches, -1 for none (one detection a true box at most)."""
+def match(true_sizes, true_poses, seen_top_centres, top_normals) -> np.ndarray:
+    """``(m,)`` int: the true box each detection matches, -1 for none (one detection a true box at most).
+
+    Detections are given by the ``(m, 3)`` centres of their seen tops and the tops' ``(m, 3)`` normals.
+    """
     candidates = []
-    for d, pose in enumerate(detected_poses):
+    for d, (centre, normal) in enumerate(zip(seen_top_centres, top_normals)):
+        top = np.asarray(centre) - TOP_PROBE_DEPTH_M * np.asarray(normal)
         for t, (size, true_pose) in enumerate(zip(true_sizes, true_poses)):
-            local = true_pose[:3, :3].T @ (pose[:3, 3] - true_pose[:3, 3])
+            local = true_pose[:3, :3].T @ (top - true_pose[:3, 3])
             if np.all(np.abs(local) <= np.asarray(size) / 2 + MATCH_MARGIN_M):
                 candidates.append((float(np.linalg.norm(local)), d, t))
-    matched = -np.ones(len(detected_poses), int)
+    matched = -np.ones(len(seen_top_centres), int)
     taken = set()
     for _, d, t in sorted(candidates):
         if matched[d] < 0 and t not in taken:

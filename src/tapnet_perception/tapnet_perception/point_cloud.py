@@ -25,6 +25,19 @@ def backproject(depth: np.ndarray, K: np.ndarray, world_T_camera: np.ndarray) ->
     return points
 
 
+def denoise_depth(depth: np.ndarray, diameter_px: int, sigma_m: float) -> np.ndarray:
+    """Edge-preserving smoothing of a depth image ``(H, W)`` (m, NaN = no return): a bilateral filter.
+
+    Neighbours within ``diameter_px`` are averaged with weights that fall off with their depth difference
+    (``sigma_m``), so a flat face loses most of its sensor noise while a step between two surfaces several
+    ``sigma_m`` apart stays a step. Holes stay holes and do not leak into their neighbours (their zero depth
+    is far outside any ``sigma_m`` of a real return).
+    """
+    valid = np.isfinite(depth)
+    smooth = cv2.bilateralFilter(np.where(valid, depth, 0).astype(np.float32), diameter_px, sigma_m, diameter_px / 2)
+    return np.where(valid, smooth, np.nan).astype(np.float32)
+
+
 def smooth_points(points: np.ndarray, radius_px: int) -> np.ndarray:
     """Box-filtered organised cloud ``(H, W, 3)``: the mean of valid points in a square of ``2 r + 1`` px.
 

@@ -3,8 +3,11 @@
 The pipeline (paper sec. 3.1, "workspace state analysis"), geometry first:
 back-project the depth to world points, estimate normals on a smoothed copy, segment planar faces
 (``face_segmentation``), fit each face with a rectangle and test its sides (``face_rectangle``), group
-faces into boxes and fit a cuboid to each group (``cuboid_fit``). Nothing here knows how the boxes look,
-how large they are or how many there are; the only scene knowledge is the support plane's height.
+faces into boxes and fit a cuboid to each group (``cuboid_fit``), then complete the extents that no
+single box shows from the other boxes of the frame (``hidden_extents``). The depth is smoothed first
+(``point_cloud.denoise_depth``) so that the same thresholds hold for a noisy sensor. Nothing here
+knows how the boxes look, how large they are or how many there are; the only scene knowledge is the
+support plane's height.
 
 Faces that are not box faces are dropped by shape alone: curved or rough surfaces (plane fit residual
 above ``max_face_rms_m``), outlines far from a rectangle (``min_top_fill``), and boxes thinner than
@@ -20,7 +23,8 @@ import numpy as np
 from .cuboid_fit import Cuboid, CuboidConfig, fit_cuboid, group_faces
 from .face_rectangle import measure_face
 from .face_segmentation import SegmentationConfig, opened, outline, pixels_by_label, segment_faces, touching_pairs
-from .point_cloud import backproject, estimate_normals, smooth_points
+from .hidden_extents import HiddenExtentConfig, complete_hidden_extents
+from .point_cloud import backproject, denoise_depth, estimate_normals, smooth_points
 from .rgbd import BadInput, RgbdFrame, checked
 
 
@@ -32,6 +36,14 @@ class SourcePerceptionConfig:
     """Face segmentation."""
     cuboid: CuboidConfig = field(default_factory=CuboidConfig)
     """Face grouping and cuboid fitting."""
+    hidden: HiddenExtentConfig = field(default_factory=HiddenExtentConfig)
+    """Hidden extents completed from the other boxes of the frame."""
+    denoise_diameter_px: int = 7
+    """Depth is first smoothed by a bilateral filter of this diameter (``point_cloud.denoise_depth``) ..."""
+    denoise_sigma_m: float = 0.015
+    """... that keeps steps of more than a few times this depth difference (m). At the source camera's
+    1.7 m a structured-light sensor's noise is about 5 mm; the filter brings it to about 2 mm, below the
+    segmentation's depth thresholds, which were made for a sensor at 1 m."""
     min_box_extent_m: float = 0.02
     """Boxes with any seen extent below this are not boxes the cell handles (wall tops, slivers) (m)."""
     max_face_rms_m: float = 0.003
@@ -65,6 +77,8 @@ def perceive_source(frame: RgbdFrame, config: SourcePerceptionConfig = SourcePer
         frame = checked(frame)
     except BadInput as error:
         return SourcePerception(status=f"bad_input: {error}", boxes=[])
+    frame = dataclasses.replace(frame, depth=denoise_depth(frame.depth, config.denoise_diameter_px,
+                                                           config.denoise_sigma_m))
     camera_position = frame.world_T_camera[:3, 3]
     camera_T_world = np.linalg.inv(frame.world_T_camera)
     seg = config.segmentation
@@ -98,6 +112,7 @@ def perceive_source(frame: RgbdFrame, config: SourcePerceptionConfig = SourcePer
         boxes.append(cuboid)
     if not boxes:
         return SourcePerception(status="no_boxes", boxes=[], face_labels=labels)
+    boxes = complete_hidden_extents(boxes, config.hidden)
     status = "partial_view" if any(box.truncated for box in boxes) else "ok"
     return SourcePerception(status=status, boxes=boxes, face_labels=labels)
 

@@ -1,0 +1,127 @@
+"""Hidden extents of the boxes of one frame, estimated from each other (paper sec. 3.1, cuboid fitting).
+
+``fit_cuboid`` sees one box at a time: its top, and around it whatever the camera sees. Two things it
+cannot know are settled here from the other boxes of the same frame, because in a pile the thing that
+hides a box is usually another box that was found too:
+
+1. *A top partly under another box.* A side of the top that ends at an occluder (``open_sides``, not the
+   image border) is moved under the higher boxes whose top comes within ``occluder_gap_m`` of it, by
+   ``under_occluder_fraction`` of the way to the occluder's far side. Without it the box would not reach
+   under the box lying on it at all, and the Movement Block between them would be lost. A taller box
+   standing beside the top hides its side just as well, and the two cannot be told apart from one view,
+   hence the small fraction (see its docstring).
+2. *The bottom of a box standing on other boxes.* When the height was not seen (no side face down to the
+   support), the box rests on the highest lower top whose footprint overlaps its own by at least
+   ``min_support_overlap_m2`` (after step 1, so that a box hidden under this one counts with the part
+   of it that is hidden). Without such a box the estimate of ``fit_cuboid`` (surroundings or support
+   plane) stays.
+
+Both kinds of extent stay flagged ``uncertain``. Geometry in world metres; footprints are the top-view
+projections of the tops' rectangles.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .cuboid_fit import Cuboid
+
+_SQUARE = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], float)
+
+
+@dataclass(frozen=True)
+class HiddenExtentConfig:
+    """Rules of hidden-extent completion; lengths in metres."""
+
+    occluder_gap_m: float = 0.01
+    """A higher box whose footprint comes this close to an open side of a top is what hides it."""
+    under_occluder_fraction: float = 0.15
+    """An occluded side is moved this fraction of the way to the occluder's far side. A box hidden under
+    another mostly reaches that far side, a box beside a taller one not at all; on simulated piles
+    (seeds 5000-5029, not the benchmark's) a small move enough for the MB edge gave the best precedence
+    F1 (0.675 against 0.60-0.62 for no move or the full way, also when the full move was kept for
+    occluders whose own estimated bottom is at this top)."""
+    level_tolerance_m: float = 0.006
+    """Tops less than this below a box's top are at its level: beside it, not under it."""
+    min_support_overlap_m2: float = 4e-4
+    """Footprints must overlap this much (2 cm x 2 cm) for one box to rest on the other."""
+
+
+def complete_hidden_extents(boxes: list[Cuboid], config: HiddenExtentConfig = HiddenExtentConfig()) -> list[Cuboid]:
+    """``boxes`` with occluded sides extended and unseen bottoms put on the boxes under them."""
+    boxes = [_extend_under_occluders(i, boxes, config) for i in range(len(boxes))]
+    return [_rest_on_boxes_below(i, boxes, config) for i in range(len(boxes))]
+
+
+def _top_centre(box: Cuboid) -> np.ndarray:
+    return box.world_T_box[:3, 3] + box.world_T_box[:3, 2] * box.size[2] / 2
+
+
+def _footprint(box: Cuboid) -> np.ndarray:
+    """(4, 2) float32 top-view corners of the box's top rectangle."""
+    axes = box.world_T_box[:3, :2]
+    corners = _top_centre(box) + (_SQUARE * box.size[:2] / 2) @ axes.T
+    return corners[:, :2].astype(np.float32)
+
+
+def _top_height_at(box: Cuboid, xy: np.ndarray) -> float:
+    """World height of the box's top plane over the point ``xy`` (m)."""
+    normal, centre = box.world_T_box[:3, 2], _top_centre(box)
+    return float(centre[2] - (normal[:2] @ (xy - centre[:2])) / max(normal[2], 1e-6))
+
+
+def _extend_under_occluders(i: int, boxes: list[Cuboid], config: HiddenExtentConfig) -> Cuboid:
+    """Box i with each open, unclipped side of its top moved under the higher boxes that hide it."""
+    box = boxes[i]
+    if box.truncated or not box.open_sides.any():
+        return box
+    size, world_T_box = box.size.copy(), box.world_T_box.copy()
+    top = _top_centre(box)
+    for axis, side in zip(*np.nonzero(box.open_sides)):
+        direction = world_T_box[:3, axis] * (2 * side - 1)
+        across = world_T_box[:3, 1 - axis] * box.size[1 - axis] / 2
+        edge = top + direction * box.size[axis] / 2
+        strip = np.array([edge - across, edge + across, edge + across + direction * config.occluder_gap_m,
+                          edge - across + direction * config.occluder_gap_m])[:, :2].astype(np.float32)
+        reach = 0.0
+        for k, other in enumerate(boxes):
+            if k == i or _top_centre(other)[2] <= top[2] + config.level_tolerance_m:
+                continue
+            area, _ = cv2.intersectConvexConvex(strip, _footprint(other))
+            if area > 0:
+                reach = max(reach, float(np.max((_footprint(other) - edge[:2]) @ direction[:2])))
+        grow = config.under_occluder_fraction * reach
+        size[axis] += grow
+        world_T_box[:3, 3] += direction * grow / 2
+    return dataclasses.replace(box, size=size, world_T_box=world_T_box)
+
+
+def _rest_on_boxes_below(i: int, boxes: list[Cuboid], config: HiddenExtentConfig) -> Cuboid:
+    """Box i standing on the highest lower top under it, when its own height was not seen."""
+    box = boxes[i]
+    if not box.uncertain[2]:
+        return box
+    top, normal = _top_centre(box), box.world_T_box[:3, 2]
+    footprint = _footprint(box)
+    gap = None
+    for k, other in enumerate(boxes):
+        if k == i:
+            continue
+        area, overlap = cv2.intersectConvexConvex(footprint, _footprint(other))
+        if area < config.min_support_overlap_m2 or overlap is None:
+            continue
+        xy = overlap.reshape(-1, 2).astype(float).mean(axis=0)
+        below = _top_height_at(box, xy) - _top_height_at(other, xy)
+        if below > config.level_tolerance_m and (gap is None or below < gap):
+            gap = below
+    if gap is None:
+        return box
+    height = gap * normal[2]  # the vertical gap, measured along the box's own Z
+    world_T_box = box.world_T_box.copy()
+    world_T_box[:3, 3] = top - normal * height / 2
+    size = box.size.copy()
+    size[2] = height
+    return dataclasses.replace(box, size=size, world_T_box=world_T_box)
