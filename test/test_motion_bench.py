@@ -4,7 +4,7 @@ import json
 import numpy as np
 import pytest
 
-from tapnet_motion.bench import main as bench_main, pick_and_place
+from tapnet_motion.bench import ContainerMap, main as bench_main, pick_and_place
 from tapnet_motion.cell import CellLayout
 from tapnet_motion.planner import MotionPlanner, PlanFailure, PlannerConfig, SceneBox
 from tapnet_sim.cell import Cell
@@ -48,7 +48,7 @@ def test_pick_and_place__failed_plan_executes_nothing_and_the_arm_stays_put(cell
         planner = MotionPlanner(planner.layout, planner.config)
         cell.robot.reset(np.array([0.0, -1.57, 4.0, 0.0, 0.0, 0.0]))  # elbow past its +-180 degree limit
     q_before, box_before = cell.robot.q(), cell.scene.world_T_box(0)
-    plan, _, collisions, held = pick_and_place(cell, planner, boxes, box_id, 4, 1, SLOT_CORNER, SLOT_EXTENT)
+    plan, _, _, collisions, held = pick_and_place(cell, planner, boxes, box_id, 4, 1, SLOT_CORNER, SLOT_EXTENT)
     assert isinstance(plan, PlanFailure) and reason in plan.reason
     assert collisions == [] and not held and not cell.suction.holding
     np.testing.assert_array_equal(cell.robot.q(), q_before)
@@ -63,3 +63,12 @@ def test_bench_main__sim_mode_executes_and_writes_placement_figures(tmp_path):
     assert summary["mode"] == "executed in simulation" and summary["picks"] == 2
     assert set(summary) >= {"success_rate", "placement_err_mm_p95", "placement_err_deg_p95", "plan_ms_median",
                             "cycle_s_median", "collisions"}
+
+
+@pytest.mark.parametrize("pillar_cells, expected_z", [(10, None), (80, 0.3)])
+def test_dbl_slot__needs_support_under_most_of_the_footprint(pillar_cells, expected_z):
+    container_map = ContainerMap(CellLayout())
+    heights = np.full((100, 100), 0.2)
+    heights[:pillar_cells, :pillar_cells] = 0.3  # a pillar the box would rest on: 1 % or 64 % of its footprint
+    slot = container_map.dbl_slot(heights, np.array([98, 98]), 0.05)
+    assert (slot is None) if expected_z is None else slot[2] == pytest.approx(expected_z)

@@ -8,7 +8,7 @@ import pytest
 from tapnet_motion.bench import main as bench_main
 from tapnet_motion.cell import translation
 from tapnet_motion.collision import ARM_REACH_M, CollisionChecker, Obstacle
-from tapnet_motion.planner import MotionPlanner, PickPlacePlan, PlanFailure, SceneBox
+from tapnet_motion.planner import MotionPlanner, PickPlacePlan, PlanFailure, PlannerConfig, SceneBox
 
 TARGET = SceneBox(0, translation(0.0, -0.5, 0.80), np.array([0.12, 0.10, 0.10]))
 SLOT_CORNER, SLOT_EXTENT = np.array([0.10, 0.08, 0.0]), np.array([0.124, 0.104, 0.104])
@@ -95,8 +95,11 @@ def test_bench_main__writes_summary(tmp_path):
     assert set(summary) >= {"success_rate", "plan_ms_median", "cycle_s_median", "collisions"}
 
 
-def test_arm_reach__bounds_every_collision_part_beyond_each_joint(planner):
+@pytest.mark.parametrize("cup_length_m", [0.15, 0.30])
+def test_arm_reach__bounds_every_collision_part_beyond_each_joint(cup_length_m):
+    planner = MotionPlanner(config=PlannerConfig.for_tool(cup_length_m))
     checker, kin = planner.checker, planner.kin
+    assert checker.reach_m[0] == pytest.approx(ARM_REACH_M[0] + cup_length_m - 0.15)
     world_T_base = np.asarray(planner.layout.world_T_base)
     for q in np.random.default_rng(4).uniform(-np.pi, np.pi, (100, 6)):
         poses = checker.world_T_parts(q)[0]
@@ -106,7 +109,7 @@ def test_arm_reach__bounds_every_collision_part_beyond_each_joint(planner):
             axis, origin = world_T_joint[:3, 2], world_T_joint[:3, 3]
             for k in np.flatnonzero(checker._part_joint > j):
                 r = poses[k, :3, :3] @ checker.local_centres[k] + poses[k, :3, 3] - origin
-                assert np.linalg.norm(r - (r @ axis) * axis) + checker.radii[k] <= ARM_REACH_M[j]
+                assert np.linalg.norm(r - (r @ axis) * axis) + checker.radii[k] <= checker.reach_m[j]
 
 
 def test_check_line__ignored_neighbour_is_not_a_collision_of_the_held_box(planner):
@@ -140,5 +143,37 @@ def test_plan_pick_place__blocked_place_pose_is_reported_as_such(planner, q_home
     # 0.19 m below the rim to hold it there, meets that wall on every branch.
     flat = SceneBox(0, translation(0.0, -0.5, 0.78), np.array([0.06, 0.06, 0.06]))
     result = planner.plan_pick_place([flat], 0, 4, 1, np.zeros(3), np.full(3, 0.064), q_home)
-    assert isinstance(result, PlanFailure) and result.key_poses_blocked
+    assert isinstance(result, PlanFailure) and result.infeasible
     assert "at the pose (place)" in result.reason
+
+
+@pytest.mark.parametrize("above_m", [0.005, 0.001])
+def test_plan_pick_place__box_lying_over_the_target_is_an_infeasible_movement_block(planner, q_home, above_m):
+    # Half over the target's +x edge, above its top (1 mm: the margins touch at the pick, and still count):
+    # the tool reaches the face beside it, but the target cannot rise straight up.
+    over = SceneBox(1, translation(0.09, -0.5, 0.87 + above_m), np.array([0.10, 0.10, 0.04]))
+    result = planner.plan_pick_place([TARGET, over], 0, 4, 1, SLOT_CORNER, SLOT_EXTENT, q_home)
+    assert isinstance(result, PlanFailure) and result.infeasible
+    assert "held box with box 1" in result.reason and ("(lift)" in result.reason or "(raise)" in result.reason)
+
+
+@pytest.mark.parametrize("gap_m, planned", [(0.001, True), (-0.0005, False)])
+def test_plan_pick_place__box_against_a_source_wall_is_lifted_clear_of_it_or_refused(planner, q_home, gap_m, planned):
+    # The source area's -y wall at y = -0.74. 1 mm off it the margins alone touch, and the lift slides by;
+    # leaning on it, the box would be dragged up the 0.25 m wall: a plain failure, not an infeasible pair.
+    against = SceneBox(0, translation(0.0, -0.74 + 0.05 + gap_m, 0.80), np.array([0.12, 0.10, 0.10]))
+    result = planner.plan_pick_place([against], 0, 4, 1, SLOT_CORNER, SLOT_EXTENT, q_home)
+    assert isinstance(result, PickPlacePlan) == planned, result
+    if not planned:
+        assert "held box with source wall -y" in result.reason and "(lift)" in result.reason
+        assert not result.infeasible
+
+
+@pytest.mark.parametrize("beyond_tip_m, hits", [(0.015, True), (0.021, False)])
+def test_check_line__tool_reaches_to_the_cup_tip(planner, beyond_tip_m, hits):
+    # A 4 cm cube centred this far beyond the TCP along the tool axis: 5 mm into the cup, or 1 mm clear of it.
+    q = np.array([-0.3, -1.6, 1.8, -1.77, -1.571, 0.0])
+    world_T_tcp = np.asarray(planner.layout.world_T_base) @ planner.kin.fk(q)
+    cube = Obstacle("cube", world_T_tcp @ translation(0.0, 0.0, beyond_tip_m), np.full(3, 0.04))
+    contact = planner.checker.check_line(q, q, [cube])
+    assert (contact is not None and contact.parts == ("tool", "cube")) if hits else contact is None

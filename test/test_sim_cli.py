@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from tapnet_sim import bench, cli
+from tapnet_sim.config import SimConfig
 
 
 @pytest.fixture
@@ -43,7 +44,9 @@ def test_cli__layout_puts_boxes_at_the_source_layout_corners(tmp_path, fake_gene
     truth = json.loads((tmp_path / "ground_truth.json").read_text())
     sizes = np.array([box["size_units"] for box in truth["boxes"]])
     centres_x = np.array([box["world_T_box"][3] for box in truth["boxes"]])
-    expected = -0.28 + 0.004 * (np.cumsum(sizes[:, 0]) - sizes[:, 0] / 2)   # area min corner x, 4 mm a unit
+    area = SimConfig().source
+    min_x = area.centre_xy_m[0] - area.size_xy_m[0] / 2
+    expected = min_x + 0.004 * (np.cumsum(sizes[:, 0]) - sizes[:, 0] / 2)   # area min corner x, 4 mm a unit
     np.testing.assert_allclose(centres_x, expected, atol=5e-4)
 
 

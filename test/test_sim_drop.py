@@ -6,8 +6,8 @@ from scipy.spatial.transform import Rotation
 from tapnet_sim.config import AreaConfig
 from tapnet_sim.drop import DROP_CLEARANCE_M, HeightMap, TILT_MAX_RAD, choose_drop, height_map
 
-AREA = AreaConfig()
-"""Default source area: 0.56 m square centred on (0, -0.47), 56 x 56 cells of 1 cm."""
+AREA = AreaConfig(centre_xy_m=(0.0, -0.47), size_xy_m=(0.56, 0.56))
+"""A source area 0.56 m square centred on (0, -0.47), 56 x 56 cells of 1 cm."""
 TABLE_Z = 0.75
 
 

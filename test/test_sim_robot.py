@@ -30,14 +30,14 @@ def test_robot__tip_hangs_cup_length_below_tool0_pointing_down_at_home(cell):
     # UR5e DH at home: upper arm up (d1 + a2), forearm and wrist 2 horizontal (a3 + d5 out, d4 sideways),
     # wrist 3 down (d6), then the suction tool.
     tip_in_base = world_T_tip[:3, 3] - cell.scene.world_T_robot_base[:3, 3]
-    assert cell.config.robot.cup_length_m == 0.15
-    assert tip_in_base[2] == pytest.approx(0.1625 + 0.425 - 0.0996 - 0.15, abs=1e-3)
+    cup = cell.config.robot.cup_length_m
+    assert tip_in_base[2] == pytest.approx(0.1625 + 0.425 - 0.0996 - cup, abs=1e-3)
     assert np.hypot(*tip_in_base[:2]) == pytest.approx(np.hypot(0.3922 + 0.0997, 0.1333), abs=1e-3)
 
 
 def test_robot__driving_the_arm_into_the_table_is_reported(cell):
     home = np.array(cell.config.robot.home_q_rad)
-    down = home + [0.0, 1.4, 0.0, 0.0, 0.0, 0.0]           # shoulder lift swings the arm down onto the table
+    down = home + [0.0, 2.4, -1.5708, 0.0, 0.0, 0.0]       # shoulder lift swings the stretched arm onto the table
     report = cell.robot.execute(JointTrajectory(np.array([0.0, 1.5]), np.array([home, down])))
     others = {c.other for c in report.collisions}
     assert "table" in others

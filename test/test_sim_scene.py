@@ -57,8 +57,8 @@ def test_scene__layout_puts_box_centres_at_grid_positions():
     with Cell(prefer_egl=False) as cell:
         cell.scene.add_boxes_layout(np.array([[20, 30, 10], [10, 10, 40]]), np.array([[0, 0, 0], [50, 60, 0]]))
         centres = np.array([box.world_T_box[:3, 3] for box in cell.scene.boxes()])
-    # Source area min corner is (-0.28, -0.75) on the table top z = 0.75; 4 mm a unit; seam 0.5 mm.
-    np.testing.assert_allclose(centres[:, :2], [[-0.24, -0.69], [-0.06, -0.49]], atol=2e-4)
+    # Source area min corner is (-0.35, -0.74) on the table top z = 0.75; 4 mm a unit; seam 0.5 mm.
+    np.testing.assert_allclose(centres[:, :2], [[-0.31, -0.68], [-0.13, -0.48]], atol=2e-4)
     np.testing.assert_allclose(centres[:, 2], [0.77, 0.83], atol=6e-4)
 
 
@@ -75,7 +75,7 @@ def test_scene__container_contents_lists_boxes_inside_it():
     ([[150, 10, 10]], None, "larger than the source area"),
     ([[10, 0, 10]], None, "non-positive size"),
     ([[10.5, 10, 10]], None, "integer array"),
-    ([[30, 30, 10]], [[120, 0, 0]], "outside the source area"),
+    ([[30, 30, 10]], [[150, 0, 0]], "outside the source area"),
     ([[30, 30, 10], [30, 30, 10]], [[0, 0, 0], [20, 20, 5]], "box 1 at [20, 20, 5] overlaps box 0"),
 ])
 def test_scene__unspawnable_box_raises_naming_it(sizes, corners, message):

@@ -17,9 +17,14 @@ container floor. Pairs whose pick or place pose has no IK solution are redrawn.
 
     tapnet-motion-bench --picks 200 --seed 0 --out out/motion_bench.json [--no-sim]
 
-Writes JSON ``{"summary": {...}, "failures": {reason: count}}``. ``key_poses_blocked`` counts the picks whose
-pick or place pose itself has no collision-free IK on any branch (``PlanFailure.key_poses_blocked``: no
-path can help); ``success_rate_unblocked`` is the success rate over the others.
+Writes JSON ``{"summary": {...}, "failures": {reason: count}}``. A pick is *feasible* unless the planner
+proves that no chain of its pattern exists (``PlanFailure.infeasible``): the face cannot be grasped, no
+IK solution or only colliding ones at a key pose (pick, place, the safe levels above them) on every
+branch and tool turn, or another box lies over the target so that it cannot rise straight up. The cell
+then asks the policy for another pair, as the paper's precedence graph would have ruled the pair out.
+``infeasible`` counts those picks and ``success_rate_feasible`` is the success rate over the others:
+the figure the issue's 99 % applies to. ``plan_ms_*`` is wall time; ``plan_cpu_ms_*`` the planning
+thread's CPU time, which is what the wall time would be on an idle core (this machine is shared).
 """
 from __future__ import annotations
 
@@ -52,6 +57,11 @@ MAX_TILT_COS = np.cos(np.radians(30.0))
 """Boxes whose upward face tilts more than 30 degrees from level are not picked."""
 SAMPLE_HZ = 100.0
 """Rate the plan is sampled at for the simulator, which interpolates linearly between samples."""
+SUPPORT_FRACTION = 0.6
+"""A DBL slot above the container floor needs this share of its footprint's cells within ``SUPPORT_TOL_M``
+of its resting height, the centre cell among them: the box rests on its support instead of tipping."""
+SUPPORT_TOL_M = 0.004
+"""Cells this close below a slot's resting height count as supporting it, metres (one grid unit)."""
 SIZE_RANGE_M = (0.06, 0.16)
 """``--no-sim``: box extents are drawn uniformly from this range, metres."""
 _AXIS_UP = (np.array([[0, 0, 1], [0, 1, 0], [-1, 0, 0]], float),  # local X up
@@ -103,12 +113,19 @@ def random_task(rng: np.random.Generator, planner: MotionPlanner, boxes: list[Sc
     return state, side, min_corner, extent
 
 
+def timed_plan(planner: MotionPlanner, *args) -> tuple[PickPlacePlan | PlanFailure, float, float]:
+    """``planner.plan_pick_place(*args)`` with its wall and thread CPU time, milliseconds."""
+    wall, cpu = time.perf_counter(), time.thread_time()
+    result = planner.plan_pick_place(*args)
+    return result, (time.perf_counter() - wall) * 1e3, (time.thread_time() - cpu) * 1e3
+
+
 def run_planning(picks: int, seed: int, clutter: int = 3) -> dict:
     """Plan ``picks`` random reachable pick-and-places from home; the summary and failure counts."""
     rng = np.random.default_rng(seed)
     planner = MotionPlanner()
     q_home = np.array(planner.layout.home_q)
-    plan_ms, cycle_s, failures, drawn, blocked = [], [], Counter(), 0, 0
+    plan_ms, cpu_ms, cycle_s, failures, drawn, infeasible = [], [], [], Counter(), 0, 0
     while len(plan_ms) < picks:
         drawn += 1
         boxes = random_scene(rng, planner.layout, clutter)
@@ -116,17 +133,18 @@ def run_planning(picks: int, seed: int, clutter: int = 3) -> dict:
         if task is None:
             continue
         state, side, min_corner, extent = task
-        t0 = time.perf_counter()
-        result = planner.plan_pick_place(boxes, 0, state, side, min_corner, extent, q_home)
-        plan_ms.append((time.perf_counter() - t0) * 1e3)
+        result, wall, cpu = timed_plan(planner, boxes, 0, state, side, min_corner, extent, q_home)
+        plan_ms.append(wall)
+        cpu_ms.append(cpu)
         if isinstance(result, PlanFailure):
             failures[_reason_kind(result.reason)] += 1
-            blocked += result.key_poses_blocked
+            infeasible += result.infeasible
         else:
             cycle_s.append(result.duration_s)
     summary = {"mode": "planning only", "picks": picks, "pairs_drawn": drawn,
-               "success_rate": len(cycle_s) / picks, "key_poses_blocked": blocked,
-               "success_rate_unblocked": len(cycle_s) / max(picks - blocked, 1), **_timing(plan_ms, cycle_s),
+               "success_rate": len(cycle_s) / picks, "infeasible": infeasible,
+               "success_rate_feasible": len(cycle_s) / max(picks - infeasible, 1),
+               **_timing(plan_ms, cpu_ms, cycle_s),
                "collisions": sum(n for reason, n in failures.items() if reason.startswith("collision"))}
     return {"summary": summary, "failures": dict(failures.most_common())}
 
@@ -155,18 +173,23 @@ class ContainerMap:
 
     def dbl_slot(self, heights: np.ndarray, footprint_units: np.ndarray, height_m: float):
         """Deepest-bottom-left slot min corner ``(x, y, z)`` in metres (container frame) of a box with a
-        ``footprint_units`` (2,) footprint: the lowest resting height, then the largest y (the container's
-        far side from the robot, so the arm never reaches over boxes already placed), then the smallest x;
-        None where it fits nowhere below the rim."""
+        ``footprint_units`` (2,) footprint: among the windows where it rests stably (``SUPPORT_FRACTION``),
+        the lowest resting height, then the largest y (the container's far side from the robot, so the arm
+        never reaches over boxes already placed), then the smallest x; None where it fits nowhere below
+        the rim."""
         fx, fy = int(footprint_units[0]) + 2 * GAP_UNITS, int(footprint_units[1]) + 2 * GAP_UNITS
         X, Y = heights.shape
         if fx > X or fy > Y:
             return None
-        windows = np.lib.stride_tricks.sliding_window_view(heights, (fx, fy)).max(axis=(2, 3))
-        z = float(windows.min())
-        if z + height_m > self.layout.container_size_m[2]:
+        cells = np.lib.stride_tricks.sliding_window_view(heights, (fx, fy))  # (X - fx + 1, Y - fy + 1, fx, fy)
+        rest = cells.max(axis=(2, 3))
+        supported = cells >= rest[..., None, None] - SUPPORT_TOL_M
+        stands = ((supported.mean(axis=(2, 3)) >= SUPPORT_FRACTION) & supported[:, :, fx // 2, fy // 2]
+                  & (rest + height_m <= self.layout.container_size_m[2]))
+        if not stands.any():
             return None
-        lowest = np.argwhere(windows <= z + 1e-9)
+        z = float(rest[stands].min())
+        lowest = np.argwhere(stands & (rest <= z + 1e-9))
         x, y = lowest[np.lexsort((lowest[:, 0], -lowest[:, 1]))[0]]
         return np.array([(x + GAP_UNITS) * UNIT_M, (y + GAP_UNITS) * UNIT_M, z])
 
@@ -214,19 +237,17 @@ def pick_and_place(cell, planner: MotionPlanner, boxes: list[SceneBox], box_id: 
                    min_corner_m, extent_m):
     """Plan from where the simulated arm stands and, only when that succeeds, execute and settle.
 
-    Returns ``(plan or PlanFailure, planning ms, collisions, held)``; after a failure nothing has moved:
-    the arm was never commanded and no physics was stepped.
+    Returns ``(plan or PlanFailure, planning wall ms, planning CPU ms, collisions, held)``; after a failure
+    nothing has moved: the arm was never commanded and no physics was stepped.
     """
-    t0 = time.perf_counter()
-    plan = planner.plan_pick_place(boxes, box_id, state, side, min_corner_m, extent_m, cell.robot.q())
-    plan_ms = (time.perf_counter() - t0) * 1e3
+    plan, wall_ms, cpu_ms = timed_plan(planner, boxes, box_id, state, side, min_corner_m, extent_m, cell.robot.q())
     if isinstance(plan, PlanFailure):
-        return plan, plan_ms, [], False
+        return plan, wall_ms, cpu_ms, [], False
     if not 0 <= box_id < len(cell.scene.box_bodies):
-        return PlanFailure(f"box {box_id} is not in the simulated scene"), plan_ms, [], False
+        return PlanFailure(f"box {box_id} is not in the simulated scene"), wall_ms, cpu_ms, [], False
     hit, held = _execute(cell, plan, cell.scene.box_bodies[box_id])
     cell.scene.settle()
-    return plan, plan_ms, hit, held
+    return plan, wall_ms, cpu_ms, hit, held
 
 
 def _execute(cell, plan: PickPlacePlan, target_body: int) -> tuple[list, bool]:
@@ -272,8 +293,8 @@ def run_sim(picks: int, seed: int) -> dict:
     planner = MotionPlanner(layout, PlannerConfig.for_tool(config.robot.cup_length_m))
     container_map = ContainerMap(layout)
     rng = np.random.default_rng(seed)
-    plan_ms, cycle_s, errors_mm, errors_deg, failures = [], [], [], [], Counter()
-    attempts, successes, collisions, scenes, blocked = 0, 0, 0, 0, 0
+    plan_ms, cpu_ms, cycle_s, errors_mm, errors_deg, failures = [], [], [], [], [], Counter()
+    attempts, successes, collisions, scenes, infeasible = 0, 0, 0, 0, 0
     while attempts < picks:
         scenes += 1
         with Cell(config, prefer_egl=False) as cell:
@@ -285,11 +306,13 @@ def run_sim(picks: int, seed: int) -> dict:
                     break
                 box_id, truth, state, side, min_corner, extent = task
                 attempts += 1
-                plan, ms, hit, held = pick_and_place(cell, planner, truth, box_id, state, side, min_corner, extent)
-                plan_ms.append(ms)
+                plan, wall, cpu, hit, held = pick_and_place(cell, planner, truth, box_id, state, side, min_corner,
+                                                            extent)
+                plan_ms.append(wall)
+                cpu_ms.append(cpu)
                 if isinstance(plan, PlanFailure):
-                    failures["plan: " + _reason_kind(plan.reason)] += 1
-                    blocked += plan.key_poses_blocked
+                    failures[("infeasible: " if plan.infeasible else "plan: ") + _reason_kind(plan.reason)] += 1
+                    infeasible += plan.infeasible
                     skipped.add(box_id)
                     continue
                 cycle_s.append(plan.duration_s)
@@ -307,11 +330,11 @@ def run_sim(picks: int, seed: int) -> dict:
                     successes += 1
     summary = {"mode": "executed in simulation", "picks": attempts, "scenes": scenes,
                "success_rate": successes / max(attempts, 1),
-               "plan_success_rate": len(cycle_s) / max(attempts, 1), "key_poses_blocked": blocked,
-               "success_rate_unblocked": successes / max(attempts - blocked, 1),
+               "plan_success_rate": len(cycle_s) / max(attempts, 1), "infeasible": infeasible,
+               "success_rate_feasible": successes / max(attempts - infeasible, 1),
                "placement_err_mm_p95": _percentile(errors_mm, 95), "placement_err_mm_max": _max(errors_mm),
                "placement_err_deg_p95": _percentile(errors_deg, 95), "placement_err_deg_max": _max(errors_deg),
-               **_timing(plan_ms, cycle_s), "collisions": collisions}
+               **_timing(plan_ms, cpu_ms, cycle_s), "collisions": collisions}
     return {"summary": summary, "failures": dict(failures.most_common())}
 
 
@@ -330,8 +353,9 @@ def placement_error(world_T_box: np.ndarray, plan: PickPlacePlan, planner: Motio
     return distance_mm, angle_deg
 
 
-def _timing(plan_ms: list, cycle_s: list) -> dict:
+def _timing(plan_ms: list, cpu_ms: list, cycle_s: list) -> dict:
     return {"plan_ms_median": _percentile(plan_ms, 50), "plan_ms_p90": _percentile(plan_ms, 90),
+            "plan_cpu_ms_median": _percentile(cpu_ms, 50), "plan_cpu_ms_p90": _percentile(cpu_ms, 90),
             "cycle_s_median": _percentile(cycle_s, 50)}
 
 

@@ -38,8 +38,8 @@ class CellLayout:
     """Where the robot, table, source area and container are, in the world frame (metres)."""
 
     world_T_base: tuple[tuple[float, ...], ...] = ((1.0, 0.0, 0.0, 0.0), (0.0, 1.0, 0.0, 0.0),
-                                                   (0.0, 0.0, 1.0, 1.05), (0.0, 0.0, 0.0, 1.0))
-    """Pose of the robot's base_link, 4x4 rows: on a 0.3 m pedestal on the 0.75 m table by default."""
+                                                   (0.0, 0.0, 1.0, 1.35), (0.0, 0.0, 0.0, 1.0))
+    """Pose of the robot's base_link, 4x4 rows: on a 0.6 m pedestal on the 0.75 m table by default."""
     table_top_z_m: float = 0.75
     """Height of the table top."""
     table_min_xy: tuple[float, float] = (-0.8, -1.1)
@@ -50,12 +50,12 @@ class CellLayout:
     """Thickness of the slab that stands for the table, below its top."""
     pedestal_side_m: float = 0.18
     """Side of the square pedestal under the robot base, centred below it."""
-    source_min_xy: tuple[float, float] = (-0.28, -0.75)
+    source_min_xy: tuple[float, float] = (-0.35, -0.74)
     """Minimum corner of the source area on the table (x, y)."""
-    source_max_xy: tuple[float, float] = (0.28, -0.19)
+    source_max_xy: tuple[float, float] = (0.35, -0.18)
     """Maximum corner of the source area (x, y)."""
-    source_wall_height_m: float = 0.12
-    """Height of the low walls just outside the source area, above the table; 0 for none."""
+    source_wall_height_m: float = 0.25
+    """Height of the walls just outside the source area, above the table; 0 for none."""
     source_wall_m: float = 0.01
     """Thickness of those walls."""
     container_min_corner: tuple[float, float, float] = (-0.2, 0.32, 0.76)

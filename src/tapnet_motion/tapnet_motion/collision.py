@@ -1,8 +1,10 @@
 """Collision check of joint-space segments against a scene of oriented boxes, with the held box.
 
 Geometry: the UR5e's own collision meshes from the airo-models URDF (loaded by Pinocchio, each replaced
-by its convex hull so coal runs GJK instead of a mesh BVH), a cylinder for the suction tool between the
-flange and the cup, and the held box rigidly on the TCP. The scene is oriented boxes only: table, the
+by its convex hull so coal runs GJK instead of a mesh BVH), a cylinder for the suction tool from the
+flange to the cup's tip (the TCP), as the simulated tool is, and the held box rigidly on the TCP. The tip
+touches only the grasped face, and the planner models that face where it was detected, below the size
+margin the TCP stops on (``planner.cup_side_trimmed``). The scene is oriented boxes only: table, the
 container's floor and walls, the source boxes and those already packed.
 
 Sampling: segments are phase-synchronised, so each one is the straight joint line ``q0 + f (q1 - q0)``
@@ -12,10 +14,13 @@ farthest point beyond joint ``j`` from its axis, ``ARM_REACH_M`` plus the held b
 nothing is proven; obstacle sizes already carry the grasp's size margin.
 
 Speed: a bounding-sphere test per (moving part, obstacle) runs in numpy over all samples of a segment
-at once; coal's narrow phase only runs on pairs whose spheres reach the obstacle.
+at once, first on spheres that bound a few consecutive samples, then sample by sample where those reach
+an obstacle; coal's narrow phase only runs on pairs whose spheres reach the obstacle, and skips along
+each pair by conservative advancement.
 """
 from __future__ import annotations
 
+import bisect
 import os
 from dataclasses import dataclass
 
@@ -26,8 +31,11 @@ import pinocchio as pin
 from .kinematics import Ur5eKinematics
 
 ARM_REACH_M = np.array([1.1, 1.1, 0.75, 0.4, 0.3, 0.1])
-"""Upper bound on the distance of any point of the arm and tool beyond joint ``j`` from that joint's axis,
-metres; a held box adds its diagonal (its points lie within that of the TCP)."""
+"""Upper bound on the distance of any point of the arm and a ``ARM_REACH_TOOL_M`` tool beyond joint ``j``
+from that joint's axis, metres. A longer tool adds its extra length to every joint's bound
+(``CollisionChecker.reach_m``); a held box adds its diagonal (its points lie within that of the TCP)."""
+ARM_REACH_TOOL_M = 0.15
+"""Tool length (flange to TCP) that ``ARM_REACH_M`` was measured with, metres."""
 
 # Pairs of robot parts that can touch each other; adjacent links always touch through their joint.
 _SELF_PAIRS = (("tool", "base_link_inertia_0"), ("tool", "shoulder_link_0"), ("tool", "upper_arm_link_0"),
@@ -43,9 +51,7 @@ class CollisionConfig:
     """Tool geometry and check resolution."""
 
     tool_radius_m: float = 0.025
-    """Radius of the cylinder that stands for the suction tool body, metres."""
-    tool_clearance_m: float = 0.015
-    """The tool cylinder stops this far short of the TCP: the compliant cup itself may touch, metres."""
+    """Radius of the cylinder that stands for the suction tool (extension and cup, flange to TCP), metres."""
     check_step_m: float = 0.02
     """Largest displacement of any moving point between two checked configurations, metres."""
 
@@ -80,12 +86,14 @@ class CollisionChecker:
         self.kin, self.world_T_base, self.config = kin, np.asarray(world_T_base, dtype=float), config
         geom_model = pin.buildGeomFromUrdf(kin.model, kin.urdf_path, pin.COLLISION,
                                          package_dirs=[os.path.dirname(kin.urdf_path)])
-        tool_length = kin.config.tool_offset_m - config.tool_clearance_m
+        tool_length = kin.config.tool_offset_m
         tcp = kin.model.frames[kin.tcp_id]
-        tcp_M_tool = pin.SE3(np.eye(3), np.array([0.0, 0.0, -config.tool_clearance_m - tool_length / 2.0]))
+        tcp_M_tool = pin.SE3(np.eye(3), np.array([0.0, 0.0, -tool_length / 2.0]))
         geom_model.addGeometryObject(pin.GeometryObject("tool", tcp.parentJoint, tcp.placement * tcp_M_tool,
                                                         coal.Cylinder(config.tool_radius_m, tool_length)))
         self.tool_T_tcp = tcp_M_tool.inverse().homogeneous
+        self.reach_m = ARM_REACH_M + max(0.0, kin.config.tool_offset_m - ARM_REACH_TOOL_M)
+        """``(6,)`` bound on the distance of any point of the arm and tool beyond each joint from its axis."""
         self.geom_model = geom_model
         self._parent_T_joint = np.array([m.homogeneous for m in kin.model.jointPlacements[1:]])
         self._part_joint = np.array([g.parentJoint for g in geom_model.geometryObjects])
@@ -133,8 +141,8 @@ class CollisionChecker:
         ``held`` is ``(tcp_T_box (4x4), size_m (3,))`` of a box on the cup. ``ignore_contacts_at`` (0 or 1)
         drops held-box/obstacle pairs that already touch at that end of the line: the supports the box
         is lifted off or set down on, and its neighbours there. ``ignored`` names obstacles whose contact
-        with the held box is dropped along the whole line (those it touched where a vertical lift began,
-        see ``held_contacts``).
+        with the held box is dropped along the whole line (those it touched where a lift-off began, see
+        ``held_contacts``).
         """
         return self.check_path(np.array([q_start, q_end], dtype=float), obstacles, held, ignore_contacts_at, ignored)
 
@@ -146,7 +154,7 @@ class CollisionChecker:
         Equal waypoints check that one configuration."""
         waypoints = np.asarray(waypoints, dtype=float)
         dq = np.diff(waypoints, axis=0)  # (m - 1, 6)
-        reach = ARM_REACH_M + (np.linalg.norm(held[1]) if held is not None else 0.0)
+        reach = self.reach_m + (np.linalg.norm(held[1]) if held is not None else 0.0)
         travel = np.abs(dq) @ reach  # (m - 1,) bound on any point's motion along each piece, metres
         counts = np.where(travel > 0, np.ceil(travel / self.config.check_step_m).astype(int), 0)
         fractions, samples = [np.zeros(1)], [waypoints[:1]]
@@ -185,30 +193,35 @@ class CollisionChecker:
                     near_obstacle[:, held_index, o] = False
         gap = np.linalg.norm(centres[:, pairs[:, 0]] - centres[:, pairs[:, 1]], axis=-1)
         near_self = gap <= radii[pairs[:, 0]] + radii[pairs[:, 1]]  # (n, pairs)
-        # Conservative advancement: a pair found d metres apart cannot touch for the next d / step
-        # samples (d / 2 step for two moving parts), so its narrow phase is skipped there.
-        # Candidate pairs in time order: (sample, part, obstacle) with obstacle -1 - i for self pair i.
+        # Candidate pairs: (sample, part, other) with other = obstacle index, or -1 - i for self pair i.
         k_o, p_o, o_o = np.nonzero(near_obstacle)
         k_s, i_s = np.nonzero(near_self)
-        events = np.concatenate([np.stack([k_o, p_o, o_o], 1), np.stack([k_s, pairs[i_s, 0], -1 - i_s], 1)])
-        events = events[np.argsort(events[:, 0], kind="stable")]
-        next_check, tfs = {}, {}
-        for k, p, o in events.tolist():
-            if next_check.get((p, o), 0) > k:
-                continue
-            tf = tfs.get((k, p)) or tfs.setdefault((k, p), _transform(poses[k, p]))
-            if o >= 0:
-                d = self._distance(shapes[p], tf, *boxes[o])
-                other, moving = obstacles[o].name, 1.0
-            else:
-                b = int(pairs[-1 - o, 1])
-                tf_b = tfs.get((k, b)) or tfs.setdefault((k, b), _transform(poses[k, b]))
-                d = self._distance(shapes[p], tf, shapes[b], tf_b)
-                other, moving = names[b], 2.0
-            if d <= 0.0:
-                return Contact(float(fractions[k]), (names[p], other))
-            next_check[(p, o)] = k + max(1, int(d / (moving * step_m)))
-        return None
+        ks, ps, others = (np.concatenate(v) for v in ((k_o, k_s), (p_o, pairs[i_s, 0]), (o_o, -1 - i_s)))
+        order = np.lexsort((ks, others, ps))  # by pair, then in time
+        ks, ps, others = ks[order], ps[order], others[order]
+        starts = np.flatnonzero(np.diff(ps, prepend=-1) | np.diff(others, prepend=len(boxes) + 1))
+        stops = np.append(starts[1:], len(ks))
+        # Conservative advancement along each pair's candidate samples: a pair found d metres apart cannot
+        # touch for the next d / step samples (d / 2 step for two moving parts), so its narrow phase skips
+        # them. Pairs go in the order of their first candidate; the earliest contact over all pairs wins.
+        first, tfs = None, {}
+        for g in np.argsort(ks[starts], kind="stable"):
+            p, o, samples = int(ps[starts[g]]), int(others[starts[g]]), ks[starts[g]:stops[g]].tolist()
+            i = 0
+            while i < len(samples) and (first is None or samples[i] < first[0]):
+                k = samples[i]
+                tf = tfs.get((k, p)) or tfs.setdefault((k, p), _transform(poses[k, p]))
+                if o >= 0:
+                    d, moving = self._distance(shapes[p], tf, *boxes[o]), 1.0
+                else:
+                    b = int(pairs[-1 - o, 1])
+                    tf_b = tfs.get((k, b)) or tfs.setdefault((k, b), _transform(poses[k, b]))
+                    d, moving = self._distance(shapes[p], tf, shapes[b], tf_b), 2.0
+                if d <= 0.0:
+                    first = (k, names[p], obstacles[o].name if o >= 0 else names[int(pairs[-1 - o, 1])])
+                    break
+                i = bisect.bisect_left(samples, k + max(1, int(d / (moving * step_m))), i + 1)
+        return None if first is None else Contact(float(fractions[first[0]]), first[1:])
 
     def held_contacts(self, q: np.ndarray, obstacles: list[Obstacle],
                       held: tuple[np.ndarray, np.ndarray]) -> frozenset[str]:
@@ -272,12 +285,40 @@ class _PreparedObstacles:
 def _spheres_reach_boxes(centres: np.ndarray, radii: np.ndarray, scene: _PreparedObstacles) -> np.ndarray:
     """Whether sphere ``(k, p)`` (centres ``(n, parts, 3)``, radii ``(parts,)``) reaches each obstacle box.
 
-    Returns ``(n, parts, obstacles)`` bool from the exact sphere-to-oriented-box distance, all pairs in
-    one batched product.
+    Returns ``(n, parts, obstacles)`` bool from the exact sphere-to-oriented-box distance. Two levels, both
+    batched: ``BROAD_CHUNK`` consecutive samples of a part are first bounded by one sphere about the
+    chunk's middle sample (grown by the farthest centre of the chunk from it), and only chunks whose
+    sphere reaches an obstacle are tested sample by sample, so the far obstacles cost one test a chunk.
     """
+    n, parts = centres.shape[:2]
+    found = np.zeros((n, parts, len(scene.obstacles)), dtype=bool)
     if not scene.obstacles:
-        return np.zeros(centres.shape[:2] + (0,), dtype=bool)
-    local = (centres.reshape(-1, 3)[None] - scene.world_p) @ scene.world_R  # (o, n * parts, 3)
-    outside = np.maximum(np.abs(local) - scene.half, 0.0)
-    reach = ((outside * outside).sum(axis=-1) <= np.tile(radii, len(centres)) ** 2).T
-    return reach.reshape(centres.shape[:2] + (len(scene.obstacles),))
+        return found
+    starts = np.arange(0, n, BROAD_CHUNK)
+    middle = np.minimum(starts + BROAD_CHUNK // 2, n - 1)
+    chunk_of = np.arange(n) // BROAD_CHUNK
+    spread = np.linalg.norm(centres - centres[middle][chunk_of], axis=-1)  # (n, parts)
+    grown = np.maximum.reduceat(spread, starts, axis=0) + radii  # (chunks, parts)
+    c, p, o = np.nonzero(_sphere_box_gap(centres[middle][:, :, None], scene.world_p[:, 0], scene.world_R,
+                                         scene.half[:, 0]) <= grown[..., None] ** 2)
+    if not len(c):
+        return found
+    k = starts[c][:, None] + np.arange(BROAD_CHUNK)  # (hits, BROAD_CHUNK) samples of each hit chunk
+    k, p, o = k.ravel(), np.repeat(p, BROAD_CHUNK), np.repeat(o, BROAD_CHUNK)
+    keep = k < n
+    k, p, o = k[keep], p[keep], o[keep]
+    reach = _sphere_box_gap(centres[k, p], scene.world_p[o, 0], scene.world_R[o], scene.half[o, 0]) <= radii[p] ** 2
+    found[k[reach], p[reach], o[reach]] = True
+    return found
+
+
+BROAD_CHUNK = 8
+"""Samples of a motion bounded by one sphere in the first level of the broad phase."""
+
+
+def _sphere_box_gap(centre: np.ndarray, box_p: np.ndarray, box_R: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """Squared distance from points ``centre`` (..., 3) to oriented boxes (centres ``box_p`` (..., 3),
+    rotations ``box_R`` (..., 3, 3), half extents ``half`` (..., 3)), broadcast together; 0 inside."""
+    local = ((centre - box_p)[..., None, :] @ box_R)[..., 0, :]
+    outside = np.maximum(np.abs(local) - half, 0.0)
+    return (outside * outside).sum(axis=-1)

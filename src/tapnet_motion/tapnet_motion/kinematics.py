@@ -32,7 +32,7 @@ TCP_FRAME = "tcp"
 class KinematicsConfig:
     """The arm model and the IK acceptance test."""
 
-    tool_offset_m: float = 0.15
+    tool_offset_m: float = 0.30
     """Flange (tool0) to the suction cup's contact point along tool0 z, metres: the simulator's cup."""
     position_tol_m: float = 1e-5
     """An IK answer is accepted when its TCP is within this distance of the target, metres."""

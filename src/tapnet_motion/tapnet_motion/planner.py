@@ -6,7 +6,7 @@ as found), so the arm never flips its configuration between segments:
     approach   joint line from the start to the safe level straight above the grasp
     descend    straight down to ``approach_distance_m`` above the face, then onto it      (last part slow)
     grasp      dwell while the vacuum builds
-    lift       straight up by ``approach_distance_m``                                      (slow)
+    lift       straight up by ``lift_off_m``, then on to ``approach_distance_m``           (slow)
     raise      straight up to the safe level
     transfer   joint line to the safe level above the slot: at equal heights a swing of the shoulder pan
                and the last wrist; through a via pose higher up where that line collides
@@ -18,10 +18,15 @@ as found), so the arm never flips its configuration between segments:
 The safe level puts the held box's bottom ``transfer_clearance_m`` above the pile near the pick and above
 the container's rim and contents near the slot, one height for both ends where the arm reaches it.
 Before any collision check every key pose (pick, both safe levels, place) must have IK on the branch;
-then the key poses alone are checked, then the motions. While the box rises from the pile its contacts
-with the boxes it touched at the pick do not count, nor while it goes down into the slot those it touches
-there. Straight TCP lines are joint lines, split where they stray from the line (``linear.py``). Poses
-are 4x4 in the world frame (``cell.py``), joints ``(6,)`` radians, times seconds from the start of the plan.
+then the key poses alone are checked, then the motions. Over its first ``lift_off_m`` off the pile the
+held box's contacts with what it touched at the pick (supports, neighbours, walls; never a box lying
+over it) do not count; above that those count between detected sizes, without the size margins, so a
+box 2 mm from a neighbour rises past it while one leaning on a wall is not dragged up it. While it goes
+down into the slot its contacts with what it touches there do not count. The tool is a cylinder to its
+tip; at the grasp and the release the tip meets the grasped face where it was detected, half the size
+margin below the TCP, so nothing else may touch it. Straight TCP lines are joint lines, split where they
+stray from the line (``linear.py``). Poses are 4x4 in the world frame (``cell.py``), joints ``(6,)``
+radians, times seconds from the start of the plan.
 """
 from __future__ import annotations
 
@@ -43,6 +48,10 @@ class PlannerConfig:
 
     approach_distance_m: float = 0.06
     """Pre-grasp stand-off from the grasped face along its normal, metres."""
+    lift_off_m: float = 0.02
+    """The first stretch of the lift (at most ``approach_distance_m``), along which the held box's contacts at
+    the pick (its supports and neighbours, not a box over it) do not count, metres; above it they count
+    between detected sizes."""
     transfer_clearance_m: float = 0.08
     """At the safe levels the held box's lowest corner is this far above the obstacles' tops near it, metres."""
     lift_clearance_m: float = 0.03
@@ -80,8 +89,7 @@ class PlannerConfig:
     def for_tool(cls, cup_length_m: float, cup_radius_m: float = 0.02) -> "PlannerConfig":
         """The defaults with a suction cup of this length (flange to contact) and radius, metres."""
         return cls(kinematics=replace(KinematicsConfig(), tool_offset_m=cup_length_m),
-                   collision=replace(CollisionConfig(), tool_radius_m=cup_radius_m + 0.005,
-                                     tool_clearance_m=min(CollisionConfig().tool_clearance_m, cup_length_m / 3)))
+                   collision=replace(CollisionConfig(), tool_radius_m=cup_radius_m + 0.005))
 
 
 @dataclass(frozen=True)
@@ -126,9 +134,11 @@ class PlanFailure:
     """No plan; ``reason`` says what failed and where."""
 
     reason: str
-    key_poses_blocked: bool = False
-    """Every grasp candidate failed at a key pose itself (no IK, or the arm colliding there), before any
-    motion was checked: no chain of this pattern exists, whatever the path."""
+    infeasible: bool = False
+    """No chain of this pattern exists, whatever the path: the face cannot be grasped, or every grasp
+    candidate failed at a key pose itself (no IK, or the arm colliding there) or in lifting the box
+    straight up out of the pile (another box lies over it: a movement block, paper sec. 3.1). The caller
+    should ask for another pick rather than retry this one."""
 
 
 class MotionPlanner:
@@ -162,11 +172,14 @@ class MotionPlanner:
             return PlanFailure(f"start configuration {np.round(q_start, 3).tolist()} is outside the joint limits")
         grasp = plan_grasp(target.world_T_box, target.size_m, state, side, self.config.grasp)
         if isinstance(grasp, GraspFailure):
-            return PlanFailure(f"no grasp: {grasp.reason}")
+            return PlanFailure(f"no grasp: {grasp.reason}", infeasible=True)
         margin = self.config.grasp.size_margin_m
-        others = [Obstacle(f"box {b.id}", b.world_T_box, np.asarray(b.size_m) + margin)
-                  for b in boxes if b.id != box_id]
-        scene = _Scene(self._static + others, Obstacle(f"box {box_id}", target.world_T_box, grasp.size_m),
+        others = [b for b in boxes if b.id != box_id]
+        scene = _Scene(self._static + [Obstacle(f"box {b.id}", b.world_T_box, np.asarray(b.size_m) + margin)
+                                       for b in others],
+                       self._static + [Obstacle(f"box {b.id}", b.world_T_box, np.asarray(b.size_m)) for b in others],
+                       Obstacle(f"box {box_id}", target.world_T_box, grasp.size_m),
+                       cup_side_trimmed(f"box {box_id}", target.world_T_box, grasp, self.config.grasp),
                        self.config.transfer_clearance_m + np.linalg.norm(grasp.size_m) / 2)
         failures: list[PlanFailure] = []
         ik_failures: list[PlanFailure] = []
@@ -184,13 +197,13 @@ class MotionPlanner:
                 if isinstance(result, PickPlacePlan):
                     return result
                 failures.append(result)
-        blocked = all(" at the pose " in f.reason for f in failures)
+        infeasible = all(f.infeasible for f in failures)
         failures = failures or ik_failures
         if not failures:
             reason = self.kin.ik(self.base_T_world @ grasp.world_T_tool, q_start).reason
-            return PlanFailure(f"no IK for the pick pose: {reason}", key_poses_blocked=True)
+            return PlanFailure(f"no IK for the pick pose: {reason}", infeasible=True)
         others_failed = f"; {len(failures) - 1} other grasp candidates failed too" if len(failures) > 1 else ""
-        return PlanFailure(failures[0].reason + others_failed, key_poses_blocked=blocked)
+        return PlanFailure(failures[0].reason + others_failed, infeasible=infeasible)
 
     def _pick_branches(self, base_T_pick: np.ndarray, q_start: np.ndarray) -> list[np.ndarray]:
         """Elbow-up IK solutions at the pick, one a branch, nearest the start first, at most ``ik_branches``."""
@@ -260,8 +273,9 @@ class MotionPlanner:
         (``(pose name, rounded q[:5])`` to the failure) across the candidates of one plan.
         """
         held = (grasp.tool_T_box, grasp.size_m)
-        placed = Obstacle(scene.target.name + " (placed)", c.world_T_box_placed, grasp.size_m)
-        picked_from = self.checker.held_contacts(c.q_pick, scene.obstacles, held)
+        placed = cup_side_trimmed(scene.target.name + " (placed)", c.world_T_box_placed, grasp, self.config.grasp)
+        over = scene.over_target()
+        picked_from = self.checker.held_contacts(c.q_pick, scene.obstacles, held) - over
         placed_on = self.checker.held_contacts(c.q_place, scene.obstacles, held)
         poses = [("pick", c.q_pick, False, frozenset()), ("place", c.q_place, True, placed_on),
                  ("above the slot", c.q_place_top, True, frozenset()),
@@ -273,6 +287,7 @@ class MotionPlanner:
         for key, (name, q, holding, ignored) in zip(keys, poses):
             failure = self._check([], [_Motion(name, q, q, holding, False)], scene, grasp, ignored=ignored, pose=True)
             if failure is not None:
+                failure = replace(failure, infeasible=True)
                 if failure.reason.split(" with ")[0].removeprefix("collision of ") in UPSTREAM_OF_LAST_WRIST:
                     arm_blocked[key] = failure
                 return failure
@@ -281,16 +296,17 @@ class MotionPlanner:
         world_T_pick_top = self._world_fk(c.q_pick_top)
         world_T_place_top = self._world_fk(c.q_place_top)
         chain: list[_Motion] = []
+        lift_off = [("lift", _raised(world_T_pick, min(self.config.lift_off_m, approach)), True, True)]
+        rise = [("lift", _raised(world_T_pick, approach), True, True), ("raise", world_T_pick_top, True, False)]
         failure = (self._free_move(chain, "approach", q_start, c.q_pick_top, scene, False)
                    or self._add_lines(chain, scene, [("descend", _raised(world_T_pick, approach), False, False),
                                                      ("descend", world_T_pick, False, True)])
-                   or self._add_lines(chain, scene, [("lift", _raised(world_T_pick, approach), True, True),
-                                                     ("raise", world_T_pick_top, True, False)], grasp,
-                                      ignored=picked_from)
+                   or _movement_blocked(self._add_lines(chain, scene, lift_off, grasp, ignored=picked_from)
+                                        or self._add_lines(chain, scene, rise, grasp, graze=picked_from), over)
                    or self._free_move(chain, "transfer", chain[-1].q_end, c.q_place_top, scene, True, grasp)
                    or self._add_lines(chain, scene, [("lower", _raised(world_T_place, approach), True, False),
                                                      ("place", world_T_place, True, True)], grasp,
-                                      ignored=placed_on)
+                                      ignored=placed_on, strict=True)
                    or self._add_lines(chain, scene, [("retreat", world_T_place_top, False, False)], placed=placed))
         if failure is not None:
             return failure
@@ -334,21 +350,28 @@ class MotionPlanner:
 
     def _check(self, chain: list, motions: "list[_Motion]", scene: "_Scene", grasp: Grasp | None,
                placed: Obstacle | None = None, ignored: frozenset[str] = frozenset(),
-               pose: bool = False) -> PlanFailure | None:
+               pose: bool = False, graze: frozenset[str] = frozenset()) -> PlanFailure | None:
         """Collision-check consecutive ``motions`` (one polyline, one batch) and append them to ``chain``
         when free.
 
         Before the grasp the target box is an obstacle like any other; while held it moves with the
         tool, and its contacts with the obstacles in ``ignored`` (those it lies on or against where a
-        vertical lift starts or a vertical place ends) do not count; after release it is an obstacle at
-        its placed pose. ``pose`` checks the first motion's end configuration alone and appends nothing.
+        lift-off starts or a vertical place ends) do not count, and with those in ``graze`` (those it
+        touched at the pick, above the lift-off) only the detected sizes count, the held box's too: the
+        size margins alone would make it touch a neighbour until it rises past it, a real contact is the
+        box dragged along a wall. After release the box is an obstacle at its placed pose. ``pose`` checks
+        the first motion's end configuration alone and appends nothing.
         """
         motions = [m for m in motions if pose or not np.array_equal(m.q_start, m.q_end)]
         if motions:
             held = (grasp.tool_T_box, grasp.size_m) if motions[0].holding else None
-            obstacles = scene.obstacles if held else scene.obstacles + [placed or scene.target]
+            obstacles = scene.obstacles if held else scene.obstacles + [placed or scene.under_cup]
             path = [motions[0].q_end] * 2 if pose else [motions[0].q_start] + [m.q_end for m in motions]
-            contact = self.checker.check_path(np.array(path), obstacles, held, ignored=ignored)
+            contact = self.checker.check_path(np.array(path), obstacles, held, ignored=ignored | graze)
+            if contact is None and held and graze:
+                grazed = [ob for ob in scene.detected if ob.name in graze]
+                detected_held = (grasp.tool_T_box, grasp.size_m - self.config.grasp.size_margin_m)
+                contact = self.checker.check_path(np.array(path), grazed, detected_held)
             if contact is not None:
                 name = motions[min(int(contact.fraction * len(motions)), len(motions) - 1)].name
                 where = "at the pose" if pose else f"at {contact.fraction:.2f} of a motion"
@@ -359,15 +382,20 @@ class MotionPlanner:
         return None
 
     def _add_lines(self, chain: list, scene: "_Scene", lines: list, grasp: Grasp | None = None,
-                   placed: Obstacle | None = None, ignored: frozenset[str] = frozenset()) -> PlanFailure | None:
+                   placed: Obstacle | None = None, ignored: frozenset[str] = frozenset(),
+                   strict: bool = False, graze: frozenset[str] = frozenset()) -> PlanFailure | None:
         """Append straight TCP lines ``(name, world_T_goal, holding, slow)`` to ``chain``, checked together.
 
         Lines away from contact first follow the TCP line within ``free_line_tolerance_m`` (few pieces,
-        few stops); where that collides, all follow it within ``line_tolerance_m``. A line whose goal the
-        TCP already holds (a zero-length lift or lower) is left out.
+        few stops); where that collides, all follow it within ``line_tolerance_m``. ``strict`` skips the
+        first try, for lines between close walls (lowering into the container), where it rarely holds. A
+        line whose goal the TCP already holds (a zero-length lift or lower) is left out. ``placed``,
+        ``ignored`` and ``graze`` are ``_check``'s.
         """
         failure = None
-        for free_tolerance in dict.fromkeys((self.config.free_line_tolerance_m, self.config.line_tolerance_m)):
+        tolerances = (self.config.line_tolerance_m,) if strict else (self.config.free_line_tolerance_m,
+                                                                      self.config.line_tolerance_m)
+        for free_tolerance in dict.fromkeys(tolerances):
             motions, q = [], chain[-1].q_end
             for name, world_T_goal, holding, slow in lines:
                 base_T_goal = self.base_T_world @ world_T_goal
@@ -380,7 +408,7 @@ class MotionPlanner:
                 for q_next in waypoints:
                     motions.append(_Motion(name, q, q_next, holding, slow))
                     q = q_next
-            failure = self._check(chain, motions, scene, grasp, placed, ignored)
+            failure = self._check(chain, motions, scene, grasp, placed, ignored, graze=graze)
             if failure is None:
                 return None
         return failure
@@ -452,8 +480,13 @@ class _Scene:
 
     obstacles: list[Obstacle]
     """The cell and the other boxes (with the size margin)."""
+    detected: list[Obstacle]
+    """The same, the boxes at their detected sizes (without the margin)."""
     target: Obstacle
     """The box to pick, where it lies."""
+    under_cup: Obstacle
+    """The target as an obstacle of the arm before the grasp: its grasped face where it was detected
+    (``cup_side_trimmed``), so the cup's tip rests on it at the grasp without touching."""
     reach_m: float
     """Horizontal distance from the TCP within which an obstacle counts as under the held box, metres."""
     tops: np.ndarray = field(init=False, repr=False)
@@ -474,12 +507,40 @@ class _Scene:
                                                                                 axis=1)
         return float(self.tops[beside].max())
 
+    def over_target(self) -> frozenset[str]:
+        """Names of the obstacles lying over the target: their lowest point above its centre, world z."""
+        centre_z = self.target.world_T_box[2, 3]
+        return frozenset(ob.name for ob in self.obstacles if _bottom_z(ob.world_T_box, ob.size_m) > centre_z)
+
     def clear_z_near(self, xy: np.ndarray, extra_m: float) -> float:
         """Highest top of the obstacles (target included) whose footprint comes within ``reach_m`` of
         ``xy`` (2,), plus ``extra_m``: where a held box or the tool passes over them, world z."""
         gap = np.maximum(np.maximum(self.footprints[:, 0] - xy, xy - self.footprints[:, 1]), 0.0)
         near = np.linalg.norm(gap, axis=1) < self.reach_m
         return float(self.tops[near].max()) + extra_m if near.any() else -np.inf
+
+
+def _movement_blocked(failure: PlanFailure | None, over: frozenset[str]) -> PlanFailure | None:
+    """A failure of the straight lift out of the pile, marked infeasible where the held box met a box of
+    ``over``, one lying over the target (a movement block), which no other path avoids."""
+    if failure is not None and failure.reason.startswith("collision of held box with "):
+        hit = failure.reason.removeprefix("collision of held box with ").split(" at ")[0]
+        if hit in over:
+            return replace(failure, infeasible=True)
+    return failure
+
+
+def cup_side_trimmed(name: str, world_T_box: np.ndarray, grasp: Grasp, config: GraspConfig) -> Obstacle:
+    """The box that ``grasp`` holds, at ``world_T_box`` (4x4), as an obstacle of the tool: enlarged by the size
+    margin as every obstacle is, but for its grasped face, which stays where it was detected, half the
+    margin below the TCP. The cup's tip meets it there at the grasp and at release without a contact, and
+    any other part of it counts."""
+    a, trim = grasp.state // 2, config.size_margin_m / 2.0
+    size_m = np.array(grasp.size_m, dtype=float)
+    size_m[a] -= trim
+    box_T_trimmed = np.eye(4)
+    box_T_trimmed[a, 3] = -grasp.side * trim / 2.0
+    return Obstacle(name, world_T_box @ box_T_trimmed, size_m)
 
 
 def _first_ik(ik, world_T: np.ndarray, heights: tuple[float, ...], seed: np.ndarray):

@@ -27,14 +27,18 @@ class TableConfig:
 class AreaConfig:
     """The source area: the rectangle on the table where boxes are dropped or laid out."""
 
-    centre_xy_m: tuple[float, float] = (0.0, -0.47)
-    """Centre of the rectangle in world x, y (m)."""
-    size_xy_m: tuple[float, float] = (0.56, 0.56)
-    """Extent along world x and y (m): the benchmark's 140 x 140 units; no box's longest edge may exceed the
-    shorter side."""
-    wall_height_m: float = 0.12
-    """Height above the table top of the low walls around the area (m), so that dropped boxes that tumble
-    stay in it; 0 for no walls."""
+    centre_xy_m: tuple[float, float] = (0.0, -0.46)
+    """Centre of the rectangle in world x, y (m): its near edge 0.18 m from the robot base axis
+    (`RobotConfig.min_reach_m`), its far corners 0.82 m (`max_reach_m`)."""
+    size_xy_m: tuple[float, float] = (0.70, 0.56)
+    """Extent along world x and y (m): 175 x 140 units, the widest rectangle in the robot's reach that still
+    holds the benchmark's 140 x 140 layout. 20 RAND boxes hold about 0.12 m^3 (1.8 containers), so however
+    they are dropped a casual pile over this area stands about 0.6 m tall (0.8 m at most): over the
+    0.56 m square it stood 0.86 m (up to 1.3 m), above the arm's shoulder. No box's longest edge may exceed
+    the shorter side."""
+    wall_height_m: float = 0.25
+    """Height above the table top of the walls around the area (m), so that dropped boxes that tumble off
+    the pile stay in it; 0 for no walls. Below the wrist of the arm whenever the cup reaches the table."""
     wall_m: float = 0.01
     """Thickness of those walls (m); they stand just outside the area."""
 
@@ -128,8 +132,10 @@ class PhysicsConfig:
 class RobotConfig:
     """The UR5e on its pedestal and the suction cup at tool0."""
 
-    pedestal_height_m: float = 0.30
-    """Height of the pedestal block under the robot base, above the table top (m)."""
+    pedestal_height_m: float = 0.60
+    """Height of the pedestal block under the robot base, above the table top (m): the shoulder stands
+    0.76 m above the table, over the casual pile (about 0.6 m), so the upper arm reaches out above it
+    rather than through it; the container floor and the far corners of the source area stay in reach."""
     pedestal_side_m: float = 0.18
     """Side of the square block the robot base stands on (m)."""
     home_q_rad: tuple[float, ...] = (3.1416, -1.5708, 1.5708, -1.5708, -1.5708, 0.0)
@@ -140,10 +146,11 @@ class RobotConfig:
     max_reach_m: float = 0.82
     """Targets farther than this from the base axis, horizontally, are refused (m): a top-down pick at table
     height is still possible there with the cup fitted (UR5e nominal reach 0.85 m)."""
-    cup_length_m: float = 0.15
+    cup_length_m: float = 0.30
     """Length of the suction tool (an extension with the cup at its end) along tool0's z axis (m); its tip is
-    the grasp point. Long enough that the wrist stays above the rim of the 0.4 m deep container while the
-    cup places a box on its floor."""
+    the grasp point. Long enough that the wrist stays clear of the neighbours of a box picked from the pile
+    and, but for the smallest boxes, above the rim of the 0.4 m deep container while the cup places a box on
+    its floor."""
     cup_radius_m: float = 0.02
     """Radius of the suction cup (m)."""
     grip_distance_m: float = 0.003
@@ -165,7 +172,7 @@ class SimConfig:
     containers: tuple[ContainerConfig, ...] = (ContainerConfig(),)
     """Target containers, one or more."""
     source_camera: CameraConfig = CameraConfig(eye_m=(0.0, -0.47, 2.55), target_m=(0.0, -0.47, 0.75))
-    """RGBD camera over the source area, 1.8 m above the table: a casual pile of 20 boxes stands up to 1.1 m."""
+    """RGBD camera over the source area, 1.8 m above the table: a casual pile of 20 boxes stands up to 0.8 m."""
     container_camera: CameraConfig = CameraConfig(eye_m=(0.0, 0.52, 1.75), target_m=(0.0, 0.52, 0.75))
     """RGBD camera over the container(s), 1 m above the table."""
     overview_camera: CameraConfig = CameraConfig(

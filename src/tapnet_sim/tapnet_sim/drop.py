@@ -26,18 +26,20 @@ TILT_MAX_RAD = np.radians(8.0)
 YAW_MAX_RAD = np.radians(15.0)
 """Largest yaw of a dropped box away from the area's edges (rad), either way: a box let go by hand is
 roughly lined up with the tray, so that the pile packs densely enough to stay between the walls."""
-UNEVEN_WEIGHT = 3.0
+UNEVEN_WEIGHT = 1.0
 """How much a spot's unevenness (highest minus mean surface under the footprint, m) counts against it,
-added to its support height: a box dropped over a gap tips into it and may slide off the pile."""
+added to its support height: a box dropped over a gap tips into it and may slide off the pile. Higher
+weights (3 was tried) pile boxes into towers on the flattest tops instead of filling the gaps."""
 LOW_SPOT_TOLERANCE_M = 0.02
 """Spots that score at most this much above the lowest one count as equally low (m); among them the box
 goes nearest a corner of the area drawn at random, so that the pile packs against the walls and itself."""
 BEARING_TOLERANCE_M = 0.01
 """A quarter of a box's footprint bears it where its highest surface is within this of the support (m)."""
-TIPPING_PENALTY_M = 0.15
-"""Added to the score of a spot where some quarter of the footprint does not bear the box (m), about one
-box's height: a box whose centre of mass may hang over a gap tips, and on a pile above the walls it may
-slide out of the area, so it rather goes a layer higher where it lies flat."""
+TIPPING_PENALTY_M = 0.05
+"""Added to the score of a spot where some quarter of the footprint does not bear the box (m), a third of
+a box's height: a box whose centre of mass may hang over a gap tips, so it rather goes a little higher where
+it lies flat, but not a whole layer (that builds towers); the walls (`AreaConfig.wall_height_m`) keep the
+boxes that tip in the area."""
 PUT_BACK_TIPPING_PENALTY_M = 1.0
 """`TIPPING_PENALTY_M` for a box put back after it fell out (m): higher than any pile, so that it goes only
 where every quarter bears it, unless no such spot is left."""

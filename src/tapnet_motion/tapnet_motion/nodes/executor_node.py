@@ -35,6 +35,36 @@ class Canceled(Exception):
     """The goal was canceled between two pieces of motion."""
 
 
+class TurnTakingActionClient(ActionClient):
+    """An ActionClient whose requests and the handling of their replies take turns.
+
+    rclpy's ActionClient (Jazzy 7.1) files a goal, result or cancel request as pending only after sending
+    it. Sent from one thread of the multi-threaded executor while another handles the replies, a quick
+    reply can be handled first and is dropped ("Ignoring unexpected goal response"), and the wait for it
+    never ends. Here sending and filing a request hold one lock, and handling replies holds it too.
+    """
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._turn = threading.RLock()
+
+    def send_goal_async(self, *args, **kwargs):
+        with self._turn:
+            return super().send_goal_async(*args, **kwargs)
+
+    def _get_result_async(self, goal_handle):  # behind ClientGoalHandle.get_result_async
+        with self._turn:
+            return super()._get_result_async(goal_handle)
+
+    def _cancel_goal_async(self, goal_handle):  # behind ClientGoalHandle.cancel_goal_async
+        with self._turn:
+            return super()._cancel_goal_async(goal_handle)
+
+    async def execute(self, taken_data):
+        with self._turn:
+            await super().execute(taken_data)
+
+
 class ExecutorNode(Node):
 
     def __init__(self):
@@ -43,7 +73,7 @@ class ExecutorNode(Node):
         self.metres_per_unit = self.declare_parameter("metres_per_unit", 0.004).value
         self.sample_hz = self.declare_parameter("sample_hz", 250.0).value
         corner = tuple(self.declare_parameter("container_min_corner", [-0.2, 0.32, 0.76]).value)
-        cup = self.declare_parameter("cup_length_m", 0.15).value
+        cup = self.declare_parameter("cup_length_m", 0.30).value
         layout = CellLayout(container_min_corner=corner)
         self.planner = MotionPlanner(layout, PlannerConfig.for_tool(cup, self.declare_parameter("cup_radius_m", 0.02).value))
         self.scene: SourceScene | None = None
@@ -51,7 +81,7 @@ class ExecutorNode(Node):
         group = ReentrantCallbackGroup()
         self.create_subscription(SourceScene, "source_scene", self.on_scene, LATCHED, callback_group=group)
         self.create_subscription(JointState, "joint_states", self.on_joints, 10, callback_group=group)
-        self.arm = ActionClient(self, ExecuteTrajectory, "sim/execute_trajectory", callback_group=group)
+        self.arm = TurnTakingActionClient(self, ExecuteTrajectory, "sim/execute_trajectory", callback_group=group)
         self.suction = self.create_client(SetBool, "sim/suction", callback_group=group)
         self.teleport = self.create_client(TeleportBox, "sim/teleport_box", callback_group=group)
         self.server = ActionServer(self, ExecutePickPlace, "execute_pick_place", self.on_execute,
