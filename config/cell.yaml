@@ -7,7 +7,7 @@ sim:
     depth_noise: false       # add the structured-light depth noise model to both cameras
     joint_state_hz: 10.0
     chunk_s: 0.25            # trajectories run in pieces this long: cancel and feedback between them
-    prefer_egl: false        # EGL renders only from the thread that made its context; services run in others
+    prefer_egl: true         # EGL where it loads headless (all pybullet calls run on the node's main thread), else TinyRenderer
     image_qos: reliable      # sensor: sensor-data QoS (a real driver); reliable: no frame lost (the simulated cell)
 source_perception:
   ros__parameters:
@@ -37,7 +37,7 @@ motion_executor:
     metres_per_unit: 0.004
     sample_hz: 250.0
     container_min_corner: [-0.2, 0.32, 0.76]
-    cup_length_m: 0.15
+    cup_length_m: 0.30
     cup_radius_m: 0.02
 cell_orchestrator:
   ros__parameters:

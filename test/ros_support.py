@@ -9,12 +9,14 @@ Nothing here imports ROS.
 """
 from __future__ import annotations
 
+import importlib.util
 import subprocess
 from pathlib import Path
 
 from tapnet_policy.nodes.loopback import GUARD, in_loopback_namespace, ros_env, unavailable, wrapped
 
-__all__ = ["in_loopback_namespace", "ros_env", "run_in_loopback", "require_loopback_namespace"]
+__all__ = ["in_loopback_namespace", "ros_env", "run_in_loopback", "require_loopback_namespace",
+           "require_ros_graph"]
 
 
 def run_in_loopback(argv: list[str], timeout_s: float, cwd: Path | None = None,
@@ -31,3 +33,12 @@ def require_loopback_namespace() -> None:
     reason = unavailable()
     if reason is not None:
         pytest.skip(reason)
+
+
+def require_ros_graph() -> None:
+    """For tests that start nodes: skip, saying why, without the built interfaces or a namespace."""
+    import pytest
+
+    if importlib.util.find_spec("tapnet_interfaces") is None:
+        pytest.skip("tapnet_interfaces is not built: run `.venv/bin/python tools/ros_setup.py` (part of make setup)")
+    require_loopback_namespace()

@@ -4,7 +4,6 @@ bag; a short soak; GetNextPick refusing a malformed request; the recorder surviv
 """
 from __future__ import annotations
 
-import importlib.util
 import json
 import subprocess
 import sys
@@ -22,9 +21,7 @@ BOXES = 4
 @pytest.fixture(scope="module")
 def cell_run(tmp_path_factory):
     """summary.json of a 2-episode run whose policy node is SIGKILLed after the 2nd placement."""
-    if importlib.util.find_spec("tapnet_interfaces") is None:
-        pytest.skip("tapnet_interfaces is not built: run `.venv/bin/python tools/ros_setup.py`")
-    ros_support.require_loopback_namespace()
+    ros_support.require_ros_graph()
     out = tmp_path_factory.mktemp("cell")
     done = ros_support.run_in_loopback(
         [sys.executable, "-m", "tapnet_policy.nodes.launch_cell", "--soak", "2", "--boxes", str(BOXES), "--seed", "3",
@@ -44,7 +41,11 @@ def test_ros_cell__episodes_pack_every_box_once_despite_a_policy_restart(cell_ru
         assert episode["packed_in_truth"] == episode["packed"] and episode["left_in_source"] == 0
         assert 0.0 < episode["C"] <= 1.0 and episode["N_t"] >= 1
     assert summary["modes"]["perception"] == "truth" and summary["modes"]["motion"] == "teleport"
-    assert set(summary["memory_mb"]["growth"]) >= {"sim", "policy", "recorder"}
+    memory = summary["memory_mb"]
+    assert set(memory["growth_pct"]) == set(summary["restarts"]) | {"cell_orchestrator"}
+    assert memory["max_growth_pct"] == max(memory["growth_pct"].values())
+    # the injected kill is a restart, not a crash
+    assert summary["crashes"] == {name: 0 for name in summary["restarts"]}
 
 
 def test_ros_cell__bag_reads_back_with_types_counts_and_contents(cell_run):
@@ -78,9 +79,7 @@ def test_ros_cell__png_per_episode(cell_run):
 
 @pytest.fixture(scope="module")
 def probe(tmp_path_factory):
-    if importlib.util.find_spec("tapnet_interfaces") is None:
-        pytest.skip("tapnet_interfaces is not built")
-    ros_support.require_loopback_namespace()
+    ros_support.require_ros_graph()
     out = tmp_path_factory.mktemp("probe")
     done = ros_support.run_in_loopback([sys.executable, __file__, "probe", str(out)], timeout_s=90,
                                        ROS_LOG_DIR=str(out / "ros_log"))

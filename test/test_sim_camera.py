@@ -20,6 +20,18 @@ def layout_frames():
         yield cell, cell.capture("source"), cell.capture("container")
 
 
+def test_camera__without_segmentation_gives_the_same_colour_and_depth_and_no_mask(layout_frames):
+    cell, _, _ = layout_frames
+    camera = cell.cameras["source"]
+    # Two successive EGL frames of a still scene need not match in colour (shadows): compare frames 2 and 3.
+    camera.capture(cell.scene.box_bodies)
+    full = camera.capture(cell.scene.box_bodies)
+    rgbd = camera.capture(cell.scene.box_bodies, segmentation=False)
+    assert rgbd.segmentation is None and full.segmentation is not None
+    np.testing.assert_array_equal(rgbd.depth, full.depth)
+    assert np.count_nonzero(np.any(rgbd.color != full.color, axis=-1)) < 0.1 * rgbd.color.shape[0] * rgbd.color.shape[1]
+
+
 def test_look_at__is_a_rotation_with_up_world_at_the_image_top():
     world_T_camera = look_at((0.0, 0.0, 2.0), (0.0, 0.0, 0.0), (1.0, 0.0, 0.0))
     R = world_T_camera[:3, :3]

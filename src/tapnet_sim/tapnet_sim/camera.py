@@ -32,8 +32,9 @@ class RgbdFrame:
     """(H, W, 3) uint8 RGB."""
     depth: np.ndarray
     """(H, W) float32 metres along the optical axis; NaN where nothing was hit within the far plane."""
-    segmentation: np.ndarray
-    """(H, W) int32 box id of each pixel, -1 where no box shows (evaluation only: no real sensor gives it)."""
+    segmentation: Optional[np.ndarray]
+    """(H, W) int32 box id of each pixel, -1 where no box shows (evaluation only: no real sensor gives it);
+    None when the capture did not ask for it."""
 
 
 def look_at(eye_m, target_m, up_world) -> np.ndarray:
@@ -78,11 +79,15 @@ def gl_projection_matrix(K: np.ndarray, width: int, height: int, near_m: float, 
 
 
 def depth_from_buffer(buffer: np.ndarray, near_m: float, far_m: float) -> np.ndarray:
-    """OpenGL depth buffer values in [0, 1] to float32 metres along the optical axis, NaN at the far plane."""
-    buffer = np.asarray(buffer, np.float64)
-    depth = far_m * near_m / (far_m - (far_m - near_m) * buffer)
+    """OpenGL depth buffer values in [0, 1] to float32 metres along the optical axis, NaN at the far plane.
+
+    Computed in float32, the buffer's own precision: at 0.1-3 m clipping planes the rounding is a few
+    micrometres, far below one depth-buffer step.
+    """
+    buffer = np.asarray(buffer, np.float32)
+    depth = np.float32(far_m * near_m) / (np.float32(far_m) - np.float32(far_m - near_m) * buffer)
     depth[buffer >= 1.0] = np.nan
-    return depth.astype(np.float32)
+    return depth
 
 
 class RgbdCamera:
@@ -100,8 +105,10 @@ class RgbdCamera:
         self._view = gl_view_matrix(self.world_T_camera)
         self._projection = gl_projection_matrix(self.K, config.width, config.height, config.near_m, config.far_m)
 
-    def capture(self, box_bodies: Sequence[int], rng: Optional[np.random.Generator] = None) -> RgbdFrame:
-        """Render colour, depth and box-id segmentation; `box_bodies[i]` is the pybullet body of box i.
+    def capture(self, box_bodies: Sequence[int], rng: Optional[np.random.Generator] = None,
+                segmentation: bool = True) -> RgbdFrame:
+        """Render colour, depth and (with `segmentation`) box-id segmentation; `box_bodies[i]` is the pybullet
+        body of box i. Without `segmentation` the renderer skips the mask pass (ER_NO_SEGMENTATION_MASK).
 
         Depth noise is added when the camera has a noise model; it is drawn from `rng`, which must then be
         given. Raises CameraError when nothing at all is in view: an empty image is a configuration fault.
@@ -109,18 +116,20 @@ class RgbdCamera:
         config = self.config
         _, _, rgba, buffer, bodies = p.getCameraImage(
             config.width, config.height, self._view, self._projection, renderer=self.renderer.flag,
-            physicsClientId=self.client)
+            flags=0 if segmentation else p.ER_NO_SEGMENTATION_MASK, physicsClientId=self.client)
         shape = (config.height, config.width)
-        depth = depth_from_buffer(np.reshape(buffer, shape), config.near_m, config.far_m)
-        if np.all(np.isnan(depth)):
+        buffer = np.reshape(buffer, shape)
+        if buffer.min() >= 1.0:
             raise CameraError(f"camera '{self.name}' at {config.eye_m} looking at {config.target_m} sees nothing "
                               f"within {config.far_m} m")
+        depth = depth_from_buffer(buffer, config.near_m, config.far_m)
         if self.noise is not None:
             if rng is None:
                 raise ValueError(f"camera '{self.name}' has a depth noise model: pass a seeded rng to capture()")
             depth = noisy_depth(depth, self.noise, rng)
         color = np.reshape(np.asarray(rgba, np.uint8), (*shape, 4))[..., :3].copy()
-        return RgbdFrame(color, depth, _box_ids(np.reshape(np.asarray(bodies), shape), box_bodies))
+        ids = _box_ids(np.reshape(np.asarray(bodies), shape), box_bodies) if segmentation else None
+        return RgbdFrame(color, depth, ids)
 
     def project(self, points_world: np.ndarray) -> np.ndarray:
         """(n, 3) world points (m) to (n, 2) pixel coordinates (u, v) and their (n,) depth Z in m, as (n, 3)."""

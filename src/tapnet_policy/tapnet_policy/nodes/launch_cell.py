@@ -7,7 +7,9 @@ Starts the sim, source and container perception, policy, motion executor, record
 (each ``python -m <module> --ros-args --params-file config/cell.yaml -p ...``), restarts a node that dies,
 runs the episodes and writes under DIR: ``bag/`` (MCAP), ``episode_<k>.png``, ``logs/<node>.log`` and
 ``summary.json`` (C, N_t, delta_N_t per episode and their means, the modes that ran, restarts, memory).
-``--soak N`` runs N short episodes and reports each node's memory growth.
+``--soak N`` runs N episodes and reports, for every node process (the orchestrator too), its resident memory
+after the first and the last episode and the growth between them (MB and %, target <= 10 %), and the crashes
+(restarts not caused by ``--fault``).
 """
 from __future__ import annotations
 
@@ -34,6 +36,8 @@ NODES = {
 }
 """Node processes beside the orchestrator, in start order (the recorder stops last)."""
 ORCHESTRATOR = "tapnet_policy.nodes.orchestrator_node"
+SOAK_MAX_GROWTH_PCT = 10.0
+"""Issue 7: a soak run may grow no node's resident memory by more than this, first to last episode."""
 IMAGE_TOPICS = [f"{c}_camera/{k}|sensor_msgs/msg/{t}|sensor" for c in ("source", "container")
                 for k, t in (("color/image_raw", "Image"), ("depth/image_raw", "Image"), ("camera_info", "CameraInfo"))]
 """Camera topics; recorded with the simulated cell's reliable camera QoS (config/cell.yaml image_qos)."""
@@ -44,6 +48,12 @@ TOPICS = ["cell_state|tapnet_interfaces/msg/CellState|latched", "source_scene|ta
           "container_state/markers|visualization_msgs/msg/MarkerArray|latched",
           "chosen_pick/markers|visualization_msgs/msg/MarkerArray|latched",
           "joint_states|sensor_msgs/msg/JointState|default"]
+
+
+def node_argv(module: str, params_file: str, params: dict) -> list[str]:
+    """Command line of node ``module`` reading ``params_file``, with ``params`` overriding its values."""
+    overrides = [arg for key, value in params.items() for arg in ("-p", f"{key}:={value}")]
+    return [sys.executable, "-m", module, "--ros-args", "--params-file", params_file, *overrides]
 
 
 def parse_args(argv) -> argparse.Namespace:
@@ -81,8 +91,7 @@ class Graph:
         self.stopping = False
 
     def argv(self, module: str, params: dict) -> list[str]:
-        overrides = [arg for key, value in params.items() for arg in ("-p", f"{key}:={value}")]
-        return [sys.executable, "-m", module, "--ros-args", "--params-file", self.args.params, *overrides]
+        return node_argv(module, self.args.params, params)
 
     def node_params(self, name: str) -> dict:
         a = self.args
@@ -110,10 +119,10 @@ class Graph:
                     self.start(name)
             time.sleep(0.2)
 
-    def memory_mb(self) -> dict[str, float]:
-        """Resident memory of each node process now (MB)."""
+    def memory_mb(self, others: dict[str, subprocess.Popen]) -> dict[str, float]:
+        """Resident memory (MB) now of each node process and of ``others`` (name -> process)."""
         out = {}
-        for name, proc in self.procs.items():
+        for name, proc in {**self.procs, **others}.items():
             try:
                 status = Path(f"/proc/{proc.pid}/status").read_text()
                 out[name] = int(next(l for l in status.splitlines() if l.startswith("VmRSS")).split()[1]) / 1024
@@ -151,7 +160,7 @@ def run(args) -> int:
                                     env=loopback.ros_env())
     timer = threading.Timer(args.timeout, orchestrator.kill)
     timer.start()
-    results, memory, error, placed = [], [], None, 0
+    results, memory, error, placed, injected = [], [], None, 0, 0
     for line in orchestrator.stdout:
         if not line.startswith("CELL_EVENT "):
             continue
@@ -161,9 +170,10 @@ def run(args) -> int:
             if kill_at is not None and placed == kill_at:
                 print(f"tapnet-cell: fault injection: SIGKILL policy after {placed} placements", flush=True)
                 graph.procs["policy"].kill()
+                injected += 1
         elif event["event"] == "episode_done":
             results.append(event)
-            memory.append(graph.memory_mb())
+            memory.append(graph.memory_mb({"cell_orchestrator": orchestrator}))
             print(f"episode {event['episode']}: C = {event['C']:.3f}  N_t = {event['N_t']}  delta_N_t = "
                   f"{event['delta_N_t']}  packed {event['packed']}/{event['total']}  ({event['status']}, "
                   f"{event['wall_s']} s)", flush=True)
@@ -176,16 +186,26 @@ def run(args) -> int:
                "delta_N_t_mean": mean_of(results, "delta_N_t"),
                "modes": {"perception": args.perception, "motion": args.motion, "policy": args.policy,
                          "target": args.target, "generator": args.generator, "layout": args.layout, "boxes": args.boxes},
-               "seed": args.seed, "restarts": graph.restarts, "wall_s": round(time.monotonic() - start, 1),
+               "seed": args.seed, "restarts": graph.restarts,
+               "crashes": {n: r - (injected if n == "policy" else 0) for n, r in graph.restarts.items()},
+               "wall_s": round(time.monotonic() - start, 1),
                "bag": str(out / "bag"), "error": error, "orchestrator_exit": code}
     if memory:
-        summary["memory_mb"] = {"first_episode": memory[0], "last_episode": memory[-1],
-                                "growth": {n: round(memory[-1].get(n, 0) - v, 1) for n, v in memory[0].items()}}
+        first, last = memory[0], memory[-1]
+        growth_pct = {n: round(100 * (last.get(n, 0) - v) / v, 1) for n, v in first.items()}
+        summary["memory_mb"] = {"first_episode": first, "last_episode": last,
+                                "growth": {n: round(last.get(n, 0) - v, 1) for n, v in first.items()},
+                                "growth_pct": growth_pct, "max_growth_pct": max(growth_pct.values()),
+                                "target_growth_pct": SOAK_MAX_GROWTH_PCT,
+                                "per_episode": {n: [round(m.get(n, 0), 1) for m in memory] for n in first}}
     (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
     print(f"C mean {summary['C_mean']}, N_t mean {summary['N_t_mean']}, delta_N_t mean {summary['delta_N_t_mean']} "
           f"over {len(results)} episodes ({args.perception} perception, {args.motion} motion); wrote {out}/summary.json")
     if args.soak and memory:
-        print("memory growth (MB) first -> last episode: " + json.dumps(summary["memory_mb"]["growth"]))
+        growth = summary["memory_mb"]
+        print(f"memory growth first -> last episode, MB: {json.dumps(growth['growth'])}; %: "
+              f"{json.dumps(growth['growth_pct'])} (max {growth['max_growth_pct']} %, target <= "
+              f"{SOAK_MAX_GROWTH_PCT} %); crashes: {json.dumps(summary['crashes'])}")
     return 0 if code == 0 and len(results) == episodes else 1
 
 

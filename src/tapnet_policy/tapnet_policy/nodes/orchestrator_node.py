@@ -5,7 +5,8 @@ finds no feasible placement in a multi setting, and stops when the source is emp
 
 A failed plan or execution is reported and the policy is asked for another box (``exclude_box_ids``); a
 policy that is down or restarting is waited for. Each finished episode prints one ``CELL_EVENT {json}`` line
-and writes ``<out_dir>/episode_<k>.png``.
+and writes ``<out_dir>/episode_<k>.png``; its ``phase_s`` says where the episode's wall time went (reset,
+perceive, ask, execute, capture, render; seconds).
 """
 from __future__ import annotations
 
@@ -13,6 +14,8 @@ import json
 import os
 import threading
 import time
+from collections import defaultdict
+from contextlib import contextmanager
 
 import numpy as np
 import rclpy
@@ -63,6 +66,7 @@ class OrchestratorNode(Node):
         self.swap = self.create_client(SwapContainer, "sim/swap_container")
         self.executor_client = ActionClient(self, ExecutePickPlace, "execute_pick_place")
         self.revision = 0
+        self.phase_s: dict[str, float] = defaultdict(float)
 
     def on_scene(self, msg):
         self.scene = msg
@@ -71,6 +75,20 @@ class OrchestratorNode(Node):
         self.truth = msg
 
     # ---- plumbing --------------------------------------------------------------------------------------
+    @contextmanager
+    def phase(self, name: str):
+        """Add the wall time of the block to this episode's ``phase_s[name]``."""
+        start = time.monotonic()
+        try:
+            yield
+        finally:
+            self.phase_s[name] += time.monotonic() - start
+
+    def capture_stamp(self):
+        """Render and publish both cameras now; the stamp of the frames."""
+        with self.phase("capture"):
+            return self.call(self.capture, Capture.Request(), "sim/capture").stamp
+
     def call(self, client, request, what: str):
         """Call a service from the main thread, waiting for it to exist; TimeoutError after ``timeout_s``."""
         deadline = time.monotonic() + self.timeout_s
@@ -98,7 +116,7 @@ class OrchestratorNode(Node):
                     return msg
                 time.sleep(0.01)
             self.get_logger().warn(f"no {attribute} after the capture: capturing again")
-            stamp = self.call(self.capture, Capture.Request(), "sim/capture").stamp
+            stamp = self.capture_stamp()
         raise TimeoutError(f"no {attribute} arrived after three captures")
 
     def publish_cell(self, state: CellState) -> None:
@@ -122,11 +140,22 @@ class OrchestratorNode(Node):
                 return reply
             time.sleep(0.2)
 
+    def on_executor(self, send, *args):
+        """The future that ``send(*args)`` returns, called on the executor's thread.
+
+        rclpy's ActionClient (Jazzy 7.1) files a goal or result request as pending only after sending it: sent
+        from this thread while the executor's thread takes the replies, a quick reply can arrive first and is
+        dropped ("Ignoring unexpected goal response"), and the wait for it never ends.
+        """
+        return self.wait(self.executor.create_task(send, *args), f"{send.__name__} on the executor")
+
     def execute(self, plan):
-        handle = self.wait(self.executor_client.send_goal_async(ExecutePickPlace.Goal(plan=plan)), "goal reply")
+        goal = ExecutePickPlace.Goal(plan=plan)
+        handle = self.wait(self.on_executor(self.executor_client.send_goal_async, goal), "goal reply")
         if not handle.accepted:
             return False, "executor refused the goal"
-        outcome = self.wait(handle.get_result_async(), "execute_pick_place", time.monotonic() + 10 * self.timeout_s)
+        outcome = self.wait(self.on_executor(handle.get_result_async), "execute_pick_place",
+                            time.monotonic() + 10 * self.timeout_s)
         return outcome.result.success, outcome.result.message
 
     # ---- episodes --------------------------------------------------------------------------------------
@@ -137,52 +166,61 @@ class OrchestratorNode(Node):
 
     def run_episode(self, k: int) -> dict:
         start = time.monotonic()
+        self.phase_s.clear()
         cell = CellState(episode=k, open_container=0, containers_opened=1, status="running")
         self.publish_cell(cell)
-        reset = self.call(self.reset, ResetScene.Request(episode=k, seed=self.seed * 100_003 + k, box_count=self.box_count,
-                                                         generator=self.generator, stacked=self.stacked), "sim/reset_scene")
+        with self.phase("reset"):
+            reset = self.call(self.reset, ResetScene.Request(episode=k, seed=self.seed * 100_003 + k,
+                                                             box_count=self.box_count, generator=self.generator,
+                                                             stacked=self.stacked), "sim/reset_scene")
         if not reset.success:
             raise RuntimeError(f"scene reset failed: {reset.message}")
-        truth = self.wait_latest("truth", reset.stamp)
+        with self.phase("perceive"):
+            truth = self.wait_latest("truth", reset.stamp)
         _, true_sizes_m, _ = box_arrays(truth.boxes)
         stamp, excluded, failures, records, retries = reset.stamp, set(), [], [], 0
         max_attempts = 3 * len(truth.boxes)
         attempts, status = 0, "done"
         while True:
-            scene = self.wait_latest("scene", stamp)
+            with self.phase("perceive"):
+                scene = self.wait_latest("scene", stamp)
             if not scene.boxes:
                 break
             if attempts >= max_attempts:
                 status = f"stuck: {attempts} pick attempts"
                 break
-            reply = self.ask(scene.sequence, excluded)
+            with self.phase("ask"):
+                reply = self.ask(scene.sequence, excluded)
             if reply is None or reply.status in (Response.POLICY_ERROR, Response.STALE_SCENE, Response.INVALID_REQUEST):
                 failures.append(f"policy: {reply.message if reply else 'no answer'}")
                 retries += 1
                 if retries > self.max_scene_retries:
                     status = f"stuck: {failures[-1]}"
                     break
-                stamp = self.call(self.capture, Capture.Request(), "sim/capture").stamp
+                stamp = self.capture_stamp()
                 continue
             if reply.status == Response.NO_FEASIBLE_PLACEMENT:
                 if excluded and retries < self.max_scene_retries:
                     retries, excluded = retries + 1, set()
-                    stamp = self.call(self.capture, Capture.Request(), "sim/capture").stamp
+                    stamp = self.capture_stamp()
                     continue
                 opened = any(r[0] == cell.open_container for r in records)
                 if self.target.multi and opened:
                     cell.open_container += 1
                     cell.containers_opened = cell.open_container + 1
-                    self.call(self.swap, SwapContainer.Request(container_index=cell.open_container), "sim/swap_container")
+                    with self.phase("swap"):
+                        self.call(self.swap, SwapContainer.Request(container_index=cell.open_container),
+                                  "sim/swap_container")
                     self.publish_cell(cell)
                     emit("container_opened", episode=k, container=cell.open_container)
-                    excluded, stamp = set(), self.call(self.capture, Capture.Request(), "sim/capture").stamp
+                    excluded, stamp = set(), self.capture_stamp()
                     continue
                 status = "done" if not self.target.multi else f"stuck: {reply.message}"
                 break
             attempts += 1
             plan = reply.plan
-            success, message = self.execute(plan)
+            with self.phase("execute"):
+                success, message = self.execute(plan)
             if success:
                 records.append((plan.container_index, len(records), plan.packing_state, tuple(plan.slot_corner),
                                 tuple(plan.slot_extent)))
@@ -200,10 +238,12 @@ class OrchestratorNode(Node):
                     excluded.add(plan.box_id)
                     continue
                 excluded = set()
-            stamp = self.call(self.capture, Capture.Request(), "sim/capture").stamp
+            stamp = self.capture_stamp()
         cell.done, cell.status = True, status
         self.publish_cell(cell)
-        final_truth = self.wait_latest("truth", self.call(self.capture, Capture.Request(), "sim/capture").stamp)
+        final_stamp = self.capture_stamp()
+        with self.phase("perceive"):
+            final_truth = self.wait_latest("truth", final_stamp)
         true_units = sizes_in_units(true_sizes_m, self.metres_per_unit)
         result = episode.episode_result(records, cell.containers_opened, self.container_size, true_units, self.target.multi)
         locations = np.asarray(final_truth.location)
@@ -212,9 +252,11 @@ class OrchestratorNode(Node):
                       dropped=int((locations == -2).sum()), wall_s=round(time.monotonic() - start, 2))
         if self.out_dir:
             png = os.path.join(self.out_dir, f"episode_{k:03d}.png")
-            episode.render_episode(records, cell.containers_opened, self.container_size, png,
-                                   f"episode {k}: C = {result['C']:.3f}, N_t = {result['N_t']}")
+            with self.phase("render"):
+                episode.render_episode(records, cell.containers_opened, self.container_size, png,
+                                       f"episode {k}: C = {result['C']:.3f}, N_t = {result['N_t']}")
             result["png"] = png
+        result["phase_s"] = {name: round(seconds, 2) for name, seconds in self.phase_s.items()}
         emit("episode_done", **result)
         return result
 

@@ -4,14 +4,20 @@ and the cell's real placements.
 Subscribes the latched ``source_scene`` and ``cell_state``; publishes ``chosen_pick/markers``. The policy is
 ``tapnet_policy.policies.make_policy(policy, seed, target, source)``. Each request restores a ``TapEnv`` from
 the scene (sizes rounded to grid units, precedence from the scene's edges) and the cell state's placements,
-so a restarted node continues where the cell is.
+so a restarted node continues where the cell is. The scene's boxes and precedence are converted once, when
+the scene arrives, not on every request. ``inference_threads`` caps torch's intra-op threads: one small
+network call a request is fastest on one thread, and on a loaded machine more threads wait on each other
+(measured with ``tapnet-pick-bench``: p95 decision 750 ms with 2 threads, 10 ms with 1, 2 cores under load).
 """
 from __future__ import annotations
 
 import time
 
+from dataclasses import dataclass
+
 import numpy as np
 import rclpy
+import torch
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from tapnet_interfaces.msg import EMS, CellState, PickPlan, SourceScene
@@ -19,6 +25,7 @@ from tapnet_interfaces.srv import GetNextPick
 from tapnet_perception.nodes.convert import LATCHED, box_arrays, matrix_to_pose, precedence_from_msgs, \
     set_vector, vector
 from tapnet_perception.nodes.markers import box_markers
+from tapnet_perception.precedence import Precedence
 from visualization_msgs.msg import MarkerArray
 
 from ..env import EnvConfig, TapEnv
@@ -27,6 +34,27 @@ from ..settings import Target
 from .. import decision
 
 Response = GetNextPick.Response
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A received ``SourceScene`` as arrays: box ids (n,), sizes (n, 3) m, world_T_box (n, 4, 4), precedence."""
+
+    msg: SourceScene
+    ids: np.ndarray
+    sizes_m: np.ndarray
+    poses: np.ndarray
+    prec: Precedence | None
+    """None when the scene's edges are invalid; ``error`` says why."""
+    error: str = ""
+
+    @classmethod
+    def of(cls, msg: SourceScene) -> "Scene":
+        ids, sizes_m, poses = box_arrays(msg.boxes)
+        try:
+            return cls(msg, ids, sizes_m, poses, precedence_from_msgs(msg.edges, ids))
+        except ValueError as error:
+            return cls(msg, ids, sizes_m, poses, None, str(error))
 
 
 class PolicyNode(Node):
@@ -41,9 +69,10 @@ class PolicyNode(Node):
         size = tuple(int(v) for v in self.declare_parameter("container_size_units", [100, 100, 100]).value)
         self.world_T_container = np.eye(4)
         self.world_T_container[:3, 3] = self.declare_parameter("container_min_corner", [-0.2, 0.32, 0.76]).value
+        torch.set_num_threads(self.declare_parameter("inference_threads", 1).value)
         self.policy = make_policy(spec, seed, target, source)
         self.env = TapEnv(EnvConfig(container_size=size, target=target))
-        self.scene: SourceScene | None = None
+        self.scene: Scene | None = None
         self.cell: CellState | None = None
         self.create_subscription(SourceScene, "source_scene", self.on_scene, LATCHED)
         self.create_subscription(CellState, "cell_state", self.on_cell_state, LATCHED)
@@ -52,7 +81,7 @@ class PolicyNode(Node):
         self.get_logger().info(f"policy {self.policy.name} ({target.value}) ready")
 
     def on_scene(self, msg: SourceScene):
-        self.scene = msg
+        self.scene = Scene.of(msg)
 
     def on_cell_state(self, msg: CellState):
         self.cell = msg
@@ -71,18 +100,18 @@ class PolicyNode(Node):
         scene, cell = self.scene, self.cell
         if scene is None:
             return Response.STALE_SCENE, "no source scene received yet"
-        if request.scene_sequence != scene.sequence:
-            return Response.STALE_SCENE, f"scene sequence {request.scene_sequence} is not the latest {scene.sequence}"
+        if request.scene_sequence != scene.msg.sequence:
+            return Response.STALE_SCENE, f"scene sequence {request.scene_sequence} is not the latest {scene.msg.sequence}"
         if cell is None:
             return Response.POLICY_ERROR, "no cell state received yet: cannot know what is packed"
-        ids, sizes_m, poses = box_arrays(scene.boxes)
+        ids, sizes_m, poses, prec = scene.ids, scene.sizes_m, scene.poses, scene.prec
         if not len(ids):
             return Response.NO_FEASIBLE_PLACEMENT, "the source scene holds no box"
         held = None
         if request.only_box_id >= 0:
             measured = vector(request.measured_size)
             if request.only_box_id not in ids:
-                return Response.INVALID_REQUEST, f"only_box_id {request.only_box_id} is not in scene {scene.sequence}"
+                return Response.INVALID_REQUEST, f"only_box_id {request.only_box_id} is not in scene {scene.msg.sequence}"
             if not np.all(np.isfinite(measured)) or measured.min() <= 0.0:
                 return Response.INVALID_REQUEST, f"only_box_id needs a positive measured_size, got {measured.tolist()}"
             held = int(np.flatnonzero(ids == request.only_box_id)[0])
@@ -92,10 +121,8 @@ class PolicyNode(Node):
             return Response.INVALID_REQUEST, f"only_box_id {request.only_box_id} is neither -1 nor a box id"
         if not np.all(np.isfinite(sizes_m)) or sizes_m.min() <= 0.0:
             return Response.INVALID_REQUEST, "the scene holds a box with a non-positive or non-finite size"
-        try:
-            prec = precedence_from_msgs(scene.edges, ids)
-        except ValueError as error:
-            return Response.INVALID_REQUEST, str(error)
+        if prec is None:
+            return Response.INVALID_REQUEST, scene.error
         if held is not None:
             prec = decision.released(prec, held)
         excluded = np.isin(ids, np.asarray(request.exclude_box_ids, dtype=np.int64))
@@ -113,7 +140,7 @@ class PolicyNode(Node):
                     f"no box of {len(ids)} ({int(excluded.sum())} excluded, {len(self.env.unpackable)} perceived "
                     f"larger than the container) fits container {cell.open_container}")
         self.fill_plan(plan, chosen, int(ids[chosen.index]), sizes_m[chosen.index], poses[chosen.index])
-        self.marker_pub.publish(box_markers(scene.header, "chosen_pick", [
+        self.marker_pub.publish(box_markers(scene.msg.header, "chosen_pick", [
             (plan.box_id, sizes_m[chosen.index], poses[chosen.index])], 1.0))
         return Response.OK, ""
 

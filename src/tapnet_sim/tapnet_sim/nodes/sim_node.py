@@ -7,6 +7,11 @@ OpenCV frame) and the evaluation-only latched ``sim/ground_truth``; ``joint_stat
 It serves the arm as the ``sim/execute_trajectory`` action and the vacuum as ``sim/suction``
 (std_srvs/SetBool), and the cell as ``sim/reset_scene``, ``sim/capture``, ``sim/teleport_box`` and
 ``sim/swap_container``. With ``autostart`` it configures and activates itself.
+
+Every pybullet call runs on the main thread (``SimThread``), which made the client and its EGL context:
+callbacks run in executor threads and hand their simulator work over. So EGL renders here too, and the
+pybullet client is never touched by two threads at once. Frames carry colour and depth only (no
+segmentation mask pass).
 """
 from __future__ import annotations
 
@@ -34,6 +39,7 @@ from ..config import DepthNoiseConfig, SimConfig
 from ..frames import pose_from_matrix
 from ..robot import JOINT_NAMES
 from . import teleport
+from .sim_thread import SimThread
 
 import pybullet as p  # noqa: E402  (after the cell, which connects it)
 
@@ -48,7 +54,7 @@ class SimNode(LifecycleNode):
         self.declare_parameter("chunk_s", 0.25)
         self.declare_parameter("prefer_egl", True)
         self.declare_parameter("image_qos", "sensor")
-        self.lock = threading.Lock()
+        self.sim = SimThread()
         self.cell: Cell | None = None
         self.rng = np.random.default_rng(0)
         self.episode, self.open_container = 0, 0
@@ -58,7 +64,7 @@ class SimNode(LifecycleNode):
     # ---- lifecycle -------------------------------------------------------------------------------------
     def on_configure(self, state) -> TransitionCallbackReturn:
         noise = DepthNoiseConfig() if self.get_parameter("depth_noise").value else None
-        self.cell = Cell(SimConfig(depth_noise=noise), prefer_egl=self.get_parameter("prefer_egl").value)
+        self.cell = self.sim.call(Cell, SimConfig(depth_noise=noise), self.get_parameter("prefer_egl").value)
         camera_qos = image_qos(self.get_parameter("image_qos").value)
         for camera in CAMERA_NAMES:
             for kind, msg_type in (("color/image_raw", Image), ("depth/image_raw", Image), ("camera_info", CameraInfo)):
@@ -67,11 +73,13 @@ class SimNode(LifecycleNode):
         self.pubs["truth"] = self.create_lifecycle_publisher(GroundTruth, "sim/ground_truth", LATCHED)
         self.pubs["joints"] = self.create_lifecycle_publisher(JointState, "joint_states", 10)
         group = ReentrantCallbackGroup()
-        self.create_service(ResetScene, "sim/reset_scene", self.on_reset_scene, callback_group=group)
-        self.create_service(Capture, "sim/capture", self.on_capture, callback_group=group)
-        self.create_service(TeleportBox, "sim/teleport_box", self.on_teleport_box, callback_group=group)
-        self.create_service(SwapContainer, "sim/swap_container", self.on_swap_container, callback_group=group)
-        self.create_service(SetBool, "sim/suction", self.on_suction, callback_group=group)
+        for srv_type, name, callback in ((ResetScene, "sim/reset_scene", self.on_reset_scene),
+                                         (Capture, "sim/capture", self.on_capture),
+                                         (TeleportBox, "sim/teleport_box", self.on_teleport_box),
+                                         (SwapContainer, "sim/swap_container", self.on_swap_container),
+                                         (SetBool, "sim/suction", self.on_suction)):
+            self.create_service(srv_type, name, lambda request, response, cb=callback: self.sim.call(cb, request, response),
+                                callback_group=group)
         self.action_server = ActionServer(self, ExecuteTrajectory, "sim/execute_trajectory", self.on_execute,
                                           cancel_callback=lambda _: CancelResponse.ACCEPT, callback_group=group)
         self.create_timer(1.0 / self.get_parameter("joint_state_hz").value, self.publish_joints,
@@ -81,13 +89,12 @@ class SimNode(LifecycleNode):
 
     def on_activate(self, state) -> TransitionCallbackReturn:
         result = super().on_activate(state)
-        with self.lock:
-            self.publish_frames()
+        self.sim.call(self.publish_frames)
         return result
 
     def on_cleanup(self, state) -> TransitionCallbackReturn:
         if self.cell is not None:
-            self.cell.close()
+            self.sim.call(self.cell.close)
             self.cell = None
         return TransitionCallbackReturn.SUCCESS
 
@@ -102,8 +109,7 @@ class SimNode(LifecycleNode):
     def publish_joints(self):
         if not self.active:
             return
-        with self.lock:
-            q = self.cell.robot.q()
+        q = self.sim.call(self.cell.robot.q)
         msg = JointState(name=list(JOINT_NAMES), position=[float(v) for v in q])
         msg.header.stamp = self.get_clock().now().to_msg()
         self.pubs["joints"].publish(msg)
@@ -112,7 +118,7 @@ class SimNode(LifecycleNode):
         """Render both cameras and publish them with the ground truth, all under one stamp; returns it."""
         header = Header(stamp=self.get_clock().now().to_msg(), frame_id="world")
         for camera in CAMERA_NAMES:
-            frame = self.cell.capture(camera, self.rng)
+            frame = self.cell.cameras[camera].capture(self.cell.scene.box_bodies, self.rng, segmentation=False)
             rig = self.cell.cameras[camera]
             optical = Header(stamp=header.stamp, frame_id=f"{camera}_camera_optical")
             self.pubs[f"{camera}/pose"].publish(PoseStamped(header=header, pose=matrix_to_pose(rig.world_T_camera)))
@@ -135,36 +141,34 @@ class SimNode(LifecycleNode):
                 self.shipped.get(box.box_id)))
         return truth
 
-    # ---- services --------------------------------------------------------------------------------------
+    # ---- services (on the sim thread) -------------------------------------------------------------------
     def on_reset_scene(self, request, response):
         if not self.active:
             response.success, response.message = False, "sim is not active"
             return response
-        with self.lock:
-            scene = self.cell.scene
-            if self.cell.suction.holding:
-                self.cell.suction.deactivate()
-            while scene.box_bodies:
-                scene.remove_last_box()
-            self.cell.robot.reset(np.asarray(self.cell.config.robot.home_q_rad))
-            self.rng = np.random.default_rng(request.seed)
-            self.episode, self.open_container, self.shipped = request.episode, 0, {}
-            try:
-                sizes = np.asarray(generate(request.generator, request.box_count, self.rng), dtype=np.int64)
-                settle = (scene.add_boxes_stacked(sizes, self.rng) if request.stacked
-                          else scene.add_boxes_layout(sizes, source_layout(sizes)))
-            except ValueError as error:
-                response.success, response.message = False, str(error)
-                return response
-            response.stamp = self.publish_frames()
+        scene = self.cell.scene
+        if self.cell.suction.holding:
+            self.cell.suction.deactivate()
+        while scene.box_bodies:
+            scene.remove_last_box()
+        self.cell.robot.reset(np.asarray(self.cell.config.robot.home_q_rad))
+        self.rng = np.random.default_rng(request.seed)
+        self.episode, self.open_container, self.shipped = request.episode, 0, {}
+        try:
+            sizes = np.asarray(generate(request.generator, request.box_count, self.rng), dtype=np.int64)
+            settle = (scene.add_boxes_stacked(sizes, self.rng) if request.stacked
+                      else scene.add_boxes_layout(sizes, source_layout(sizes)))
+        except ValueError as error:
+            response.success, response.message = False, str(error)
+            return response
+        response.stamp = self.publish_frames()
         response.success = True
         response.message = f"{len(sizes)} boxes, settled={settle.settled}"
         return response
 
     def on_capture(self, request, response):
         if self.active:
-            with self.lock:
-                response.stamp = self.publish_frames()
+            response.stamp = self.publish_frames()
         return response
 
     def on_teleport_box(self, request, response):
@@ -172,54 +176,51 @@ class SimNode(LifecycleNode):
         if not self.active:
             response.success, response.message = False, "sim is not active"
             return response
-        with self.lock:
-            scene = self.cell.scene
-            truth = scene.boxes()
-            centres = np.array([b.world_T_box[:3, 3] for b in truth]).reshape(-1, 3)
-            candidates = [b.box_id for b in truth if b.box_id not in self.shipped
-                          and b.box_id not in scene.container_contents()[0]]
-            world_T_perceived = pose_to_matrix(request.pick_pose)
-            box_id = teleport.nearest_box(centres, candidates, world_T_perceived[:3, 3])
-            if box_id < 0:
-                response.success, response.message = False, "no source box at the pick pose"
-                return response
-            target = teleport.teleport_target(truth[box_id].world_T_box, world_T_perceived,
-                                              pose_to_matrix(request.place_pose), truth[box_id].size_m,
-                                              vector(request.size))
-            body = scene.box_bodies[box_id]
-            p.resetBasePositionAndOrientation(body, *pose_from_matrix(target), physicsClientId=self.cell.client)
-            p.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0], physicsClientId=self.cell.client)
-            scene.settle()
-            response.placed_pose = matrix_to_pose(scene.world_T_box(box_id))
+        scene = self.cell.scene
+        truth = scene.boxes()
+        centres = np.array([b.world_T_box[:3, 3] for b in truth]).reshape(-1, 3)
+        candidates = [b.box_id for b in truth if b.box_id not in self.shipped
+                      and b.box_id not in scene.container_contents()[0]]
+        world_T_perceived = pose_to_matrix(request.pick_pose)
+        box_id = teleport.nearest_box(centres, candidates, world_T_perceived[:3, 3])
+        if box_id < 0:
+            response.success, response.message = False, "no source box at the pick pose"
+            return response
+        target = teleport.teleport_target(truth[box_id].world_T_box, world_T_perceived,
+                                          pose_to_matrix(request.place_pose), truth[box_id].size_m,
+                                          vector(request.size))
+        body = scene.box_bodies[box_id]
+        p.resetBasePositionAndOrientation(body, *pose_from_matrix(target), physicsClientId=self.cell.client)
+        p.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0], physicsClientId=self.cell.client)
+        scene.settle()
+        response.placed_pose = matrix_to_pose(scene.world_T_box(box_id))
         response.success, response.message, response.box_id = True, "teleported", box_id
         return response
 
     def on_swap_container(self, request, response):
-        with self.lock:
-            scene = self.cell.scene
-            for box_id in scene.container_contents()[0]:
-                if box_id in self.shipped:
-                    continue
-                self.shipped[box_id] = self.open_container
-                body = scene.box_bodies[box_id]
-                p.resetBasePositionAndOrientation(body, *pose_from_matrix(teleport.storage_pose(len(self.shipped))),
-                                                  physicsClientId=self.cell.client)
-                p.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0], physicsClientId=self.cell.client)
-            self.open_container = request.container_index
-            scene.settle()
+        scene = self.cell.scene
+        for box_id in scene.container_contents()[0]:
+            if box_id in self.shipped:
+                continue
+            self.shipped[box_id] = self.open_container
+            body = scene.box_bodies[box_id]
+            p.resetBasePositionAndOrientation(body, *pose_from_matrix(teleport.storage_pose(len(self.shipped))),
+                                              physicsClientId=self.cell.client)
+            p.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0], physicsClientId=self.cell.client)
+        self.open_container = request.container_index
+        scene.settle()
         response.success, response.message = True, f"container {request.container_index} in place"
         return response
 
     def on_suction(self, request, response):
-        with self.lock:
-            suction = self.cell.suction
-            if request.data:
-                held = suction.activate()
-                response.success = held is not None
-                response.message = f"holding box {held}" if held is not None else "no box at the cup"
-            else:
-                released = suction.deactivate()
-                response.success, response.message = True, f"released box {released}"
+        suction = self.cell.suction
+        if request.data:
+            held = suction.activate()
+            response.success = held is not None
+            response.message = f"holding box {held}" if held is not None else "no box at the cup"
+        else:
+            released = suction.deactivate()
+            response.success, response.message = True, f"released box {released}"
         return response
 
     # ---- arm -------------------------------------------------------------------------------------------
@@ -241,10 +242,7 @@ class SimNode(LifecycleNode):
                 result.message = f"canceled after {k} of {len(pieces)} pieces"
                 result.collisions = list(collisions)
                 return result
-            with self.lock:
-                robot, suction, scene = self.cell.robot, self.cell.suction, self.cell.scene
-                intended_body = scene.box_bodies[intended] if 0 <= intended < len(scene.box_bodies) else None
-                report = robot.execute(piece, held_body=suction.held_body, intended_body=intended_body)
+            report = self.sim.call(self.execute_piece, piece, intended)
             collisions.update({f"{c.what} with {c.other}": None for c in report.collisions})
             result.max_tracking_error_rad = max(result.max_tracking_error_rad, report.max_tracking_error_rad)
             goal_handle.publish_feedback(ExecuteTrajectory.Feedback(progress=(k + 1) / len(pieces)))
@@ -253,6 +251,12 @@ class SimNode(LifecycleNode):
         result.message = "done" if not collisions else f"done with {len(collisions)} collisions"
         return result
 
+    def execute_piece(self, piece, intended: int):
+        """Run one trajectory piece on the arm (sim thread); its execution report."""
+        robot, suction, scene = self.cell.robot, self.cell.suction, self.cell.scene
+        intended_body = scene.box_bodies[intended] if 0 <= intended < len(scene.box_bodies) else None
+        return robot.execute(piece, held_body=suction.held_body, intended_body=intended_body)
+
 
 def main(args=None):
     rclpy.init(args=args)
@@ -260,8 +264,19 @@ def main(args=None):
     if node.get_parameter("autostart").value:
         node.trigger_configure()
         node.trigger_activate()
+    executor = MultiThreadedExecutor(num_threads=4)
+    executor.add_node(node)
+
+    def spin():
+        try:
+            executor.spin()
+        except ExternalShutdownException:
+            pass
+
+    spinner = threading.Thread(target=spin, daemon=True)
+    spinner.start()
     try:
-        rclpy.spin(node, executor=MultiThreadedExecutor(num_threads=4))
+        node.sim.serve(lambda: rclpy.ok() and spinner.is_alive())
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
