@@ -29,11 +29,14 @@ $(STAMP): requirements.txt requirements-ros.txt tools/ros_setup.py $(INTERFACES)
 test: setup
 	$(PY) -m pytest -q test
 
+# The demo targets own their output folder: each run starts it afresh.
 demo: setup
+	rm -rf out/demo
 	$(VENV)/bin/tapnet-cell --episodes 1 --seed 0 --boxes 20 --target multi-last --policy tapnet++ \
 	  --perception truth --motion teleport --out out/demo
 
 demo-rgbd: setup
+	rm -rf out/demo-rgbd
 	$(VENV)/bin/tapnet-cell --episodes 1 --seed 0 --boxes 20 --target multi-last --policy tapnet++ \
 	  --perception rgbd --motion teleport --out out/demo-rgbd
 
@@ -42,6 +45,7 @@ bench-demo: setup
 	  --policy greedy-ems --out out/bench-demo/results.json --render out/bench-demo
 
 soak: setup
+	rm -rf out/soak
 	$(VENV)/bin/tapnet-cell --soak 50 --boxes 6 --perception truth --motion teleport --no-bag-images \
 	  --out out/soak
 

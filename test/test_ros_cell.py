@@ -163,3 +163,11 @@ def probe_main(out: str) -> None:
 
 if __name__ == "__main__" and sys.argv[1] == "probe":
     probe_main(sys.argv[2])
+
+
+def test_tapnet_cell__refuses_to_start_over_an_earlier_bag(tmp_path, capsys):
+    from tapnet_policy.nodes import launch_cell
+    (tmp_path / "bag").mkdir()
+    assert launch_cell.run(launch_cell.parse_args(["--out", str(tmp_path)])) == 2
+    assert "exists from an earlier run" in capsys.readouterr().err
+    assert not (tmp_path / "logs").exists()

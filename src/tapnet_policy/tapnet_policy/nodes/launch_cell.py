@@ -146,6 +146,10 @@ class Graph:
 
 def run(args) -> int:
     out = Path(args.out)
+    if (out / "bag").exists():  # the recorder never overwrites a bag; say so before starting anything
+        print(f"tapnet-cell: error: {out / 'bag'} exists from an earlier run; move it away or choose "
+              f"another --out", file=sys.stderr)
+        return 2
     out.mkdir(parents=True, exist_ok=True)
     episodes = args.soak or args.episodes
     graph = Graph(args, out)
