@@ -17,6 +17,10 @@ of a tree search). Every round:
    weights as they were, so generation and training overlap (the labels lag one round).
 
 Only the actor learns here; the critic is left as PPO made it.
+
+Measured (README, *Shipped models*): on 2 shared cores, 40-64 minutes of it did not raise validation
+``C`` beyond noise; the argmax came to agree with the search on only 65-75 % of states, also with
+``distill_reuse`` 24 instead of the default 4.
 """
 from __future__ import annotations
 
