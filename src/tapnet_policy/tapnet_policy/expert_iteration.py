@@ -32,7 +32,7 @@ import numpy as np
 import torch
 
 from .env import EnvConfig, TapEnv
-from .features import Features, collate, features
+from .features import Features, collate, features, flat_actions
 from .generators import generate, source_layout
 from .instances import Instance
 from .learned import argmax_pair
@@ -123,8 +123,7 @@ class Distiller:
             idx = np.random.randint(len(self.buffer), size=min(a.minibatch_size, len(self.buffer)))
             sample = [self.buffer[i] for i in idx]
             x = collate([f for f, _ in sample])
-            m = x["ems"].shape[1]
-            target = torch.tensor([row * m + k for _, (row, k) in sample])
+            target = flat_actions([label for _, label in sample], x["ems"].shape[1])
             logits, _ = self.net(**x)
             loss = torch.nn.functional.cross_entropy(logits, target)
             optimizer.zero_grad()

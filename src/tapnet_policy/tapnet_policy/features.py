@@ -154,3 +154,16 @@ def collate(batch: list[Features]) -> dict[str, torch.Tensor]:
         out["valid"][i, :s, :e] = f.valid
         out["pairs"][i, :s, :e] = f.pairs
     return {key: torch.from_numpy(value) for key, value in out.items()}
+
+
+def to_pairs(flat: torch.Tensor, feats: list[Features]) -> tuple[list, list]:
+    """Flat pair indices of a :func:`collate` batch -> per-state ``(row, k)`` in each state's own
+    layout, and the environment pairs."""
+    m = max(len(f.ems) for f in feats)
+    rows_k = [divmod(int(a), m) for a in flat]
+    return rows_k, [f.env_action(r, k) for f, (r, k) in zip(feats, rows_k)]
+
+
+def flat_actions(rows_k: list, m: int) -> torch.Tensor:
+    """Per-state ``(row, k)`` -> flat indices in a batch padded to ``m`` EMS."""
+    return torch.tensor([r * m + k for r, k in rows_k])

@@ -11,7 +11,7 @@ from typing import Callable
 import torch
 
 from .env import TapEnv
-from .features import Features, collate, features
+from .features import Features, collate, features, to_pairs
 
 Scorer = Callable[..., torch.Tensor]
 """``scorer(**collate(batch)) -> (B, Ns * M)`` logits."""
@@ -32,8 +32,7 @@ def argmax_pairs(scorer: Scorer, batch: list[Features]) -> list[tuple[int, int]]
         raise no_feasible_placement()
     with torch.no_grad():
         flat = torch.argmax(scorer(**collate(batch)), dim=1)
-    m = max(len(f.ems) for f in batch)  # the batch pads every state to m EMS
-    return [f.env_action(*divmod(int(a), m)) for f, a in zip(batch, flat)]
+    return to_pairs(flat, batch)[1]
 
 
 def argmax_pair(scorer: Scorer, feats: Features) -> tuple[int, int]:

@@ -32,7 +32,7 @@ from .env import EnvConfig
 from . import expert_iteration
 from .env_pool import EnvPool
 from .export import export_actor
-from .features import ACTIONS, collate
+from .features import ACTIONS, collate, flat_actions, to_pairs
 from .instances import make_instances
 from .learned import NetworkPolicy
 from .network import Actor, NetworkConfig, TapNetPP
@@ -171,18 +171,6 @@ def validate(net: TapNetPP, args: Args, instances) -> dict:
                         progress=False)
     net.train()
     return {key: doc["summary"][key]["mean"] for key in ("C", "N_t", "delta_N_t")}
-
-
-def to_pairs(flat: torch.Tensor, feats) -> tuple[list, list]:
-    """Flat indices of a batch -> per-state ``(row, k)`` in each state's own layout, and env pairs."""
-    m = max(len(f.ems) for f in feats)
-    rows_k = [divmod(int(a), m) for a in flat]
-    return rows_k, [f.env_action(r, k) for f, (r, k) in zip(feats, rows_k)]
-
-
-def flat_actions(rows_k: list, m: int) -> torch.Tensor:
-    """Per-state ``(row, k)`` -> flat indices in a batch padded to ``m`` EMS."""
-    return torch.tensor([r * m + k for r, k in rows_k])
 
 
 def minibatches(size: int, args: Args):
