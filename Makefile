@@ -10,7 +10,7 @@ INTERFACES := $(wildcard msg/CMakeLists.txt msg/package.xml msg/*/*.msg msg/*/*.
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export PYTHONHASHSEED := 0
 
-.PHONY: setup test demo demo-rgbd bench-demo soak speed-bench clean
+.PHONY: setup test demo demo-rgbd bench-demo cell-bench soak speed-bench clean
 
 setup: $(STAMP)
 
@@ -43,6 +43,11 @@ demo-rgbd: setup
 bench-demo: setup
 	$(VENV)/bin/tapnet-bench --generate rand --count 20 --boxes 20 --seed 0 --target single \
 	  --policy greedy-ems --out out/bench-demo/results.json --render out/bench-demo
+
+cell-bench: setup
+	rm -rf out/cell-bench
+	$(VENV)/bin/tapnet-cell-bench --episodes 20 --seed 0 --boxes 20 --target multi-last \
+	  --policies tapnet++ greedy-ems --perception rgbd --motion teleport --out out/cell-bench
 
 soak: setup
 	rm -rf out/soak

@@ -108,3 +108,18 @@ def test_network__without_feasibility_the_logits_are_the_matching_scores():
     matching = (s @ t.transpose(1, 2) / 8.0).flatten(1)  # sqrt(D) = sqrt(64)
     valid = x["valid"].flatten(1)
     torch.testing.assert_close(logits[valid], matching[valid])
+
+
+def test_network__without_precedence_attention_only_the_precedence_input_stops_mattering():
+    """The ablation's network: the precedence tensor no longer reaches the box embeddings."""
+    f = seeded_states(1, n_boxes=12)[0]
+    x = collate([f])
+    cleared = {**x, "precedence": torch.zeros_like(x["precedence"])}
+    blind, seeing = net(precedence_attention=False), net()
+    with torch.no_grad():
+        blind_boxes = blind.encode_boxes(x["boxes"], x["box_mask"], x["precedence"])
+        torch.testing.assert_close(blind_boxes, blind.encode_boxes(cleared["boxes"], cleared["box_mask"],
+                                                                   cleared["precedence"]))
+        assert not torch.allclose(seeing.encode_boxes(x["boxes"], x["box_mask"], x["precedence"]),
+                                  seeing.encode_boxes(cleared["boxes"], cleared["box_mask"],
+                                                      cleared["precedence"]))

@@ -171,3 +171,54 @@ def test_tapnet_cell__refuses_to_start_over_an_earlier_bag(tmp_path, capsys):
     assert launch_cell.run(launch_cell.parse_args(["--out", str(tmp_path)])) == 2
     assert "exists from an earlier run" in capsys.readouterr().err
     assert not (tmp_path / "logs").exists()
+
+
+def test_cell_bench__runs_each_policy_on_the_same_scenes_and_tabulates_them(tmp_path):
+    ros_support.require_ros_graph()
+    done = ros_support.run_in_loopback(
+        [sys.executable, "-m", "tapnet_policy.nodes.cell_bench", "--episodes", "1", "--boxes", "3", "--seed", "5",
+         "--policies", "greedy-ems", "lowest-top", "--perception", "truth", "--out", str(tmp_path),
+         "--timeout", "120"], timeout_s=300, ROS_LOG_DIR=str(tmp_path / "ros_log"))
+    assert done.returncode == 0, f"{done.stdout[-3000:]}\n{done.stderr[-3000:]}"
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert list(summary["policies"]) == ["greedy-ems", "lowest-top"]
+    runs = {spec: json.loads((tmp_path / spec / "summary.json").read_text()) for spec in summary["policies"]}
+    for spec, s in summary["policies"].items():
+        episode = runs[spec]["episodes"][0]
+        assert runs[spec]["modes"]["policy"] == spec and s["episodes"] == 1
+        assert s["C"] == {"mean": round(episode["C"], 4), "sem": 0.0, "n": 1}
+        assert s["packed"]["mean"] == episode["packed"] >= 2
+    assert "| greedy-ems |" in done.stdout and "| lowest-top |" in done.stdout
+
+
+def test_tapnet_cell__sigint_stops_every_node_and_keeps_the_finished_episodes(tmp_path):
+    """Ctrl-C on a running cell: exit 130, no node left running, summary.json with what was done."""
+    import os
+    import signal
+    import uuid
+
+    ros_support.require_ros_graph()
+    mark = uuid.uuid4().hex
+    launcher = subprocess.Popen(
+        ros_support.wrapped([sys.executable, "-m", "tapnet_policy.nodes.launch_cell", "--episodes", "5", "--boxes", "3",
+                             "--seed", "2", "--perception", "truth", "--motion", "teleport", "--out", str(tmp_path)]),
+        env=ros_support.ros_env(**{ros_support.GUARD: "1"}, TAPNET_TEST_MARK=mark, ROS_LOG_DIR=str(tmp_path / "ros_log")),
+        stdout=subprocess.PIPE, text=True)
+    try:
+        for line in launcher.stdout:
+            if line.startswith("episode 0:"):
+                break
+        launcher.send_signal(signal.SIGINT)
+        assert launcher.wait(timeout=60) == 130
+    finally:
+        if launcher.poll() is None:
+            launcher.kill()
+
+    def marked(pid: str) -> bool:
+        try:
+            return f"TAPNET_TEST_MARK={mark}".encode() in Path(f"/proc/{pid}/environ").read_bytes()
+        except OSError:
+            return False
+    assert [pid for pid in os.listdir("/proc") if pid.isdigit() and marked(pid)] == []
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["error"] == "interrupted (SIGINT)" and 1 <= len(summary["episodes"]) < 5

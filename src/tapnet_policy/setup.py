@@ -24,6 +24,7 @@ setup(
         "tapnet-bench-table = tapnet_policy.bench_table:main",
         "tapnet-train = tapnet_policy.ppo:main",
         "tapnet-cell = tapnet_policy.nodes.launch_cell:main",
+        "tapnet-cell-bench = tapnet_policy.nodes.cell_bench:main",
         "tapnet-policy-node = tapnet_policy.nodes.policy_node:main",
         "tapnet-cell-orchestrator = tapnet_policy.nodes.orchestrator_node:main",
         "tapnet-recorder = tapnet_policy.nodes.recorder_node:main",

@@ -50,6 +50,10 @@ class NetworkConfig:
     """Self-attention layers of the target encoder."""
     feasibility: bool = True
     """Use the feasibility branch ``F`` (the ablation turns it off: logits are ``M`` alone)."""
+    precedence_attention: bool = True
+    """Let the precedence bias the source attention (the ablation turns it off: the boxes attend to
+    each other blind to who blocks whom, and precedence reaches the network only through the
+    accessibility flags, the blocker counts and the validity mask)."""
     rest_term: bool = True
     """Add the pair-feature MLP (resting height, fill) to the matching score (beyond the paper)."""
 
@@ -104,6 +108,7 @@ class TapNetPP(nn.Module):
         d = config.dim
         self.dim = d
         self.feasibility = config.feasibility
+        self.precedence_attention = config.precedence_attention
         self.rest_term = config.rest_term
         self.object_encoder = mlp([BOX_FEATURES, d, d])
         self.relation_bias = nn.ModuleList([nn.Linear(RELATIONS, config.heads, bias=False)
@@ -128,7 +133,10 @@ class TapNetPP(nn.Module):
         keys = _key_mask(box_mask)
         x = self.object_encoder(boxes)
         for to_bias, block in zip(self.relation_bias, self.source_attention):
-            x = block(x, to_bias(relations).permute(0, 3, 1, 2) + keys)
+            if self.precedence_attention:
+                x = block(x, to_bias(relations).permute(0, 3, 1, 2) + keys)
+            else:
+                x = block(x, keys)
         return self.box_norm(x)
 
     def encode(self, boxes, box_mask, precedence, states, box_index, ems, ems_mask):

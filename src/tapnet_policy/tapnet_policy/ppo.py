@@ -107,6 +107,8 @@ class Args:
     """Attention heads."""
     feasibility: bool = True
     """Use the feasibility branch (off: the ablation)."""
+    precedence_attention: bool = True
+    """Let the precedence bias the source attention (off: the precedence-encoder ablation)."""
     constrained_ems: bool = True
     """Offer the paper's constrained EMS besides the original ones (off: the ablation)."""
     action: str = "pair"
@@ -297,7 +299,8 @@ def train(args: Args, argv: list[str] | None = None) -> dict:
     os.makedirs(args.run_dir, exist_ok=True)
     paths = {name: os.path.join(args.run_dir, name) for name in
              ("checkpoint.pt", "best.pt", "log.csv", "curve.png")}
-    network = NetworkConfig(dim=args.dim, heads=args.heads, feasibility=args.feasibility)
+    network = NetworkConfig(dim=args.dim, heads=args.heads, feasibility=args.feasibility,
+                            precedence_attention=args.precedence_attention)
     net = TapNetPP(network)
     optimizer = torch.optim.Adam(net.parameters(), lr=args.learning_rate, eps=1e-5)
     state = {"update": 0, "steps": 0, "minutes": 0.0, "best": None, "bc_done": False,
@@ -406,7 +409,8 @@ def train(args: Args, argv: list[str] | None = None) -> dict:
             "ppo_transitions": state["steps"], "distill_minutes": args.distill_minutes,
             "distill_k": args.distill_k, "distill_rounds": state["distill_rounds"],
             "distill_states": state["distill_samples"], "validation": state["best"],
-            "network": {"dim": args.dim, "heads": args.heads, "feasibility": args.feasibility},
+            "network": {"dim": args.dim, "heads": args.heads, "feasibility": args.feasibility,
+                        "precedence_attention": args.precedence_attention},
             "action": args.action, "constrained_ems": args.constrained_ems,
             "initialised_from": args.init_from or None})
     return state["best"]

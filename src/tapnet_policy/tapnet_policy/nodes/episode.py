@@ -14,16 +14,29 @@ from ..render import render_containers
 from ..decision import placements_by_container
 
 
-def episode_result(records, containers_opened: int, container_size, true_sizes_units: np.ndarray,
+def episode_result(records, locations, containers_opened: int, container_size, true_sizes_units: np.ndarray,
                    multi: bool) -> dict:
-    """C, N_t, delta_N_t, packed and total of an episode from its placements and the true source boxes."""
-    volumes = [0] * max(containers_opened, 1)
+    """C, N_t, delta_N_t, packed and total of an episode, measured on what really is in the containers.
+
+    ``locations`` (n,) is where the simulator finds each source box at the end (``k >= 0``: container
+    ``k``): C and N_t count the true volumes of the boxes in each container, so a box perceived larger
+    than it is cannot raise C, and one that fell out does not count. ``C_planned`` is the same figure
+    from the planned extents of the cell's placements (``records``), what the policy believed.
+    """
+    sizes = np.asarray(true_sizes_units).reshape(-1, 3)
+    locations = np.asarray(locations)
+    volume = int(np.prod(container_size))
+    opened = max(containers_opened, 1)
+    true_volumes = [int(np.prod(sizes[locations == c], axis=1).sum()) for c in range(opened)]
+    planned_volumes = [0] * opened
     for container, _, _, _, extent in records:
-        volumes[container] += int(np.prod(extent))
-    source_volume = int(np.prod(np.asarray(true_sizes_units).reshape(-1, 3), axis=1).sum())
-    metrics = episode_metrics(volumes, int(np.prod(container_size)), source_volume, packed=len(records),
-                              total=len(true_sizes_units), multi=multi)
-    return asdict(metrics)
+        planned_volumes[container] += int(np.prod(extent))
+    source_volume = int(np.prod(sizes, axis=1).sum())
+    metrics = episode_metrics(true_volumes, volume, source_volume, packed=len(records), total=len(sizes),
+                              multi=multi)
+    planned = episode_metrics(planned_volumes, volume, source_volume, packed=len(records), total=len(sizes),
+                              multi=multi)
+    return {**asdict(metrics), "C_planned": planned.C}
 
 
 def render_episode(records, containers_opened: int, container_size, path: str, title: str) -> None:

@@ -164,26 +164,37 @@ def run(args) -> int:
                                     env=loopback.ros_env())
     timer = threading.Timer(args.timeout, orchestrator.kill)
     timer.start()
-    results, memory, error, placed, injected = [], [], None, 0, 0
-    for line in orchestrator.stdout:
-        if not line.startswith("CELL_EVENT "):
-            continue
-        event = json.loads(line[len("CELL_EVENT "):])
-        if event["event"] == "placed":
-            placed += 1
-            if kill_at is not None and placed == kill_at:
-                print(f"tapnet-cell: fault injection: SIGKILL policy after {placed} placements", flush=True)
-                graph.procs["policy"].kill()
-                injected += 1
-        elif event["event"] == "episode_done":
-            results.append(event)
-            memory.append(graph.memory_mb({"cell_orchestrator": orchestrator}))
-            print(f"episode {event['episode']}: C = {event['C']:.3f}  N_t = {event['N_t']}  delta_N_t = "
-                  f"{event['delta_N_t']}  packed {event['packed']}/{event['total']}  ({event['status']}, "
-                  f"{event['wall_s']} s)", flush=True)
-        elif event["event"] == "error":
-            error = event["message"]
-    code = orchestrator.wait()
+    results, memory, error, placed, injected, interrupted = [], [], None, 0, 0, False
+    try:
+        for line in orchestrator.stdout:
+            if not line.startswith("CELL_EVENT "):
+                continue
+            event = json.loads(line[len("CELL_EVENT "):])
+            if event["event"] == "placed":
+                placed += 1
+                if kill_at is not None and placed == kill_at:
+                    print(f"tapnet-cell: fault injection: SIGKILL policy after {placed} placements", flush=True)
+                    graph.procs["policy"].kill()
+                    injected += 1
+            elif event["event"] == "episode_done":
+                results.append(event)
+                memory.append(graph.memory_mb({"cell_orchestrator": orchestrator}))
+                print(f"episode {event['episode']}: C = {event['C']:.3f}  N_t = {event['N_t']}  delta_N_t = "
+                      f"{event['delta_N_t']}  packed {event['packed']}/{event['total']}  ({event['status']}, "
+                      f"{event['wall_s']} s)", flush=True)
+            elif event["event"] == "error":
+                error = event["message"]
+    except KeyboardInterrupt:
+        # Stop everything and still write what the finished episodes measured (the timer thread would
+        # otherwise keep this process alive, and the nodes running, until the timeout).
+        interrupted, error = True, "interrupted (SIGINT)"
+        print("tapnet-cell: interrupted; stopping the graph", file=sys.stderr, flush=True)
+        orchestrator.send_signal(signal.SIGINT)
+    try:
+        code = orchestrator.wait(timeout=15 if interrupted else None)
+    except subprocess.TimeoutExpired:
+        orchestrator.kill()
+        code = orchestrator.wait()
     timer.cancel()
     graph.stop()
     summary = {"episodes": results, "C_mean": mean_of(results, "C"), "N_t_mean": mean_of(results, "N_t"),
@@ -210,6 +221,8 @@ def run(args) -> int:
         print(f"memory growth first -> last episode, MB: {json.dumps(growth['growth'])}; %: "
               f"{json.dumps(growth['growth_pct'])} (max {growth['max_growth_pct']} %, target <= "
               f"{SOAK_MAX_GROWTH_PCT} %); crashes: {json.dumps(summary['crashes'])}")
+    if interrupted:
+        return 130
     return 0 if code == 0 and len(results) == episodes else 1
 
 

@@ -177,7 +177,6 @@ class OrchestratorNode(Node):
             raise RuntimeError(f"scene reset failed: {reset.message}")
         with self.phase("perceive"):
             truth = self.wait_latest("truth", reset.stamp)
-        _, true_sizes_m, _ = box_arrays(truth.boxes)
         stamp, excluded, failures, records, retries = reset.stamp, set(), [], [], 0
         max_attempts = 3 * len(truth.boxes)
         attempts, status = 0, "done"
@@ -244,9 +243,12 @@ class OrchestratorNode(Node):
         final_stamp = self.capture_stamp()
         with self.phase("perceive"):
             final_truth = self.wait_latest("truth", final_stamp)
-        true_units = sizes_in_units(true_sizes_m, self.metres_per_unit)
-        result = episode.episode_result(records, cell.containers_opened, self.container_size, true_units, self.target.multi)
+        # sizes and locations of the same message, so that they pair up box by box
+        _, final_sizes_m, _ = box_arrays(final_truth.boxes)
+        true_units = sizes_in_units(final_sizes_m, self.metres_per_unit)
         locations = np.asarray(final_truth.location)
+        result = episode.episode_result(records, locations, cell.containers_opened, self.container_size, true_units,
+                                        self.target.multi)
         result.update(episode=k, status=status, attempts=attempts, failures=failures,
                       packed_in_truth=int((locations >= 0).sum()), left_in_source=int((locations == -1).sum()),
                       dropped=int((locations == -2).sum()), wall_s=round(time.monotonic() - start, 2))

@@ -178,13 +178,18 @@ class SimNode(LifecycleNode):
             return response
         scene = self.cell.scene
         truth = scene.boxes()
-        centres = np.array([b.world_T_box[:3, 3] for b in truth]).reshape(-1, 3)
+        tops = np.array([teleport.top_centre(b.world_T_box, b.size_m) for b in truth]).reshape(-1, 3)
         candidates = [b.box_id for b in truth if b.box_id not in self.shipped
                       and b.box_id not in scene.container_contents()[0]]
         world_T_perceived = pose_to_matrix(request.pick_pose)
-        box_id = teleport.nearest_box(centres, candidates, world_T_perceived[:3, 3])
+        perceived_top = teleport.top_centre(world_T_perceived, vector(request.size))
+        box_id = teleport.nearest_box(tops, candidates, perceived_top)
         if box_id < 0:
-            response.success, response.message = False, "no source box at the pick pose"
+            gap = min((float(np.linalg.norm(tops[i] - perceived_top)) for i in candidates), default=float("inf"))
+            response.success = False
+            response.message = (f"no source box at the pick pose: the nearest top-face centre is {gap:.3f} m from "
+                                f"the perceived one at {np.round(perceived_top, 3).tolist()} (limit "
+                                f"{teleport.MATCH_RADIUS_M} m)")
             return response
         target = teleport.teleport_target(truth[box_id].world_T_box, world_T_perceived,
                                           pose_to_matrix(request.place_pose), truth[box_id].size_m,

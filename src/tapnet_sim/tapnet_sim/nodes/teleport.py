@@ -14,7 +14,7 @@ from tapnet_sim.robot import JointTrajectory
 SOURCE, ELSEWHERE = -1, -2
 """Ground-truth locations besides a container index."""
 MATCH_RADIUS_M = 0.06
-"""A perceived box centre must lie this close to a simulator box centre to be taken for it."""
+"""A perceived box's top-face centre must lie this close to a simulator box's to be taken for it."""
 STORAGE_ORIGIN_M = np.array([4.0, 0.0, 0.3])
 """Where boxes of swapped-out containers are kept, far outside every camera's view (world, m)."""
 
@@ -32,8 +32,19 @@ def snap_rotation(rotation: np.ndarray) -> np.ndarray:
     return out
 
 
+def top_centre(world_T_box: np.ndarray, size_m: np.ndarray) -> np.ndarray:
+    """(3,) centre of the box's highest face: what a camera above sees of a box for sure.
+
+    Matching by it rather than by the box centre keeps a perceived box whose hidden height is wrong
+    (an unseen bottom estimated too low moves the centre down by half the error) matched to its box.
+    """
+    half_up = float(np.abs(np.asarray(world_T_box)[2, :3]) @ (np.asarray(size_m, float) / 2))
+    return np.asarray(world_T_box)[:3, 3] + [0.0, 0.0, half_up]
+
+
 def nearest_box(centres: np.ndarray, candidates: list[int], position: np.ndarray) -> int:
-    """Id among ``candidates`` whose centre ``centres[id]`` (3,) is nearest ``position``; -1 beyond MATCH_RADIUS_M."""
+    """Id among ``candidates`` whose top centre ``centres[id]`` (3,) is nearest ``position``; -1 beyond
+    MATCH_RADIUS_M."""
     if not candidates:
         return -1
     distances = [float(np.linalg.norm(centres[i] - position)) for i in candidates]
