@@ -51,6 +51,7 @@ cell_orchestrator:
     metres_per_unit: 0.004
     timeout_s: 60.0
     max_scene_retries: 2
+    measure_held: true       # re-measure a picked box with an uncertain extent before placing it (paper 3.1)
 recorder:
   ros__parameters:
     path: cell_bag

@@ -11,6 +11,7 @@ find_package(std_msgs REQUIRED)
 find_package(action_msgs REQUIRED)
 find_package(builtin_interfaces REQUIRED)
 find_package(trajectory_msgs REQUIRED)
+find_package(sensor_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/DetectedBox.msg"
@@ -26,10 +27,11 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/ResetScene.srv"
   "srv/Capture.srv"
   "srv/TeleportBox.srv"
+  "srv/PresentHeldBox.srv"
   "srv/SwapContainer.srv"
   "action/ExecutePickPlace.action"
   "action/ExecuteTrajectory.action"
-  DEPENDENCIES geometry_msgs std_msgs action_msgs builtin_interfaces trajectory_msgs
+  DEPENDENCIES geometry_msgs std_msgs action_msgs builtin_interfaces trajectory_msgs sensor_msgs
 )
 
 ament_export_dependencies(rosidl_default_runtime)

@@ -15,6 +15,7 @@
   <depend>action_msgs</depend>
   <depend>builtin_interfaces</depend>
   <depend>trajectory_msgs</depend>
+  <depend>sensor_msgs</depend>
 
   <exec_depend>rosidl_default_runtime</exec_depend>
 

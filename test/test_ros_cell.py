@@ -94,7 +94,16 @@ def test_ros_cell__get_next_pick_plans_a_box_of_the_scene(probe):
     assert all(0 <= c for c in seen["ok"]["slot_corner"]) and seen["ok"]["slot_corner"][2] == 0
 
 
-@pytest.mark.parametrize("case, status", [("stale", 2), ("unknown_box", 3), ("bad_size", 3)])
+def test_ros_cell__a_held_box_is_planned_with_its_measured_size_and_pose(probe):
+    _, seen = probe
+    held = seen["held"]
+    assert (held["status"], held["box_id"], held["grasp_axis"]) == (0, 2, 2)
+    assert held["size"] == pytest.approx([0.12, 0.1, 0.06])
+    assert sorted(held["extent"]) == [15, 25, 30]  # 6 cm is 15 units of 4 mm; it keeps its top up
+    assert held["pick_z"] == pytest.approx(0.83)  # the grasped face: the measured centre + 3 cm
+
+
+@pytest.mark.parametrize("case, status", [("stale", 2), ("unknown_box", 3), ("bad_size", 3), ("bad_pose", 3)])
 def test_ros_cell__malformed_or_stale_requests_get_an_error_status(probe, case, status):
     _, seen = probe
     assert seen[case]["status"] == status and seen[case]["message"]
@@ -150,6 +159,22 @@ def probe_main(out: str) -> None:
         future = client.call_async(bad)
         rclpy.spin_until_future_complete(node, future, timeout_sec=20)
         seen["bad_size"] = {"status": future.result().status, "message": future.result().message}
+        # box 2 re-measured while held from the top: 6 cm tall, not 8; its frame's Z points down the grasp axis
+        held = GetNextPick.Request(scene_sequence=1, only_box_id=2)
+        held.measured_size.x, held.measured_size.y, held.measured_size.z = 0.12, 0.1, 0.06
+        held.measured_pose.position.x, held.measured_pose.position.y, held.measured_pose.position.z = 0.15, -0.47, 0.8
+        held.measured_pose.orientation.x, held.measured_pose.orientation.w = 1.0, 0.0  # 180 degrees about x
+        future = client.call_async(held)
+        rclpy.spin_until_future_complete(node, future, timeout_sec=20)
+        plan = future.result().plan
+        seen["held"] = {"status": future.result().status, "box_id": plan.box_id, "grasp_axis": plan.grasp_axis,
+                        "size": [plan.box_size.x, plan.box_size.y, plan.box_size.z],
+                        "extent": [int(v) for v in plan.slot_extent],
+                        "pick_z": plan.pick_pose.position.z}
+        held.measured_pose.orientation.x = 0.0
+        future = client.call_async(held)
+        rclpy.spin_until_future_complete(node, future, timeout_sec=20)
+        seen["bad_pose"] = {"status": future.result().status, "message": future.result().message}
         time.sleep(0.5)
         recorder.send_signal(signal.SIGINT)
         seen["recorder_exit"] = recorder.wait(timeout=20)
@@ -222,3 +247,20 @@ def test_tapnet_cell__sigint_stops_every_node_and_keeps_the_finished_episodes(tm
     assert [pid for pid in os.listdir("/proc") if pid.isdigit() and marked(pid)] == []
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["error"] == "interrupted (SIGINT)" and 1 <= len(summary["episodes"]) < 5
+
+
+def test_ros_cell__rgbd_episode_remeasures_held_boxes_and_packs_what_it_planned(tmp_path):
+    """RGBD perception: picked boxes with an uncertain extent are measured held before they are placed,
+    so the planned volumes are the true ones (give or take rounding up to whole grid units)."""
+    ros_support.require_ros_graph()
+    done = ros_support.run_in_loopback(
+        [sys.executable, "-m", "tapnet_policy.nodes.launch_cell", "--episodes", "1", "--boxes", "6", "--seed", "1",
+         "--perception", "rgbd", "--motion", "teleport", "--out", str(tmp_path), "--timeout", "200"],
+        timeout_s=240, ROS_LOG_DIR=str(tmp_path / "ros_log"))
+    assert done.returncode == 0, f"{done.stdout[-3000:]}\n{done.stderr[-3000:]}"
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    episode = summary["episodes"][0]
+    assert summary["modes"]["measure_held"] is True
+    assert episode["phase_s"].get("measure", 0.0) > 0.0
+    assert episode["packed"] == episode["packed_in_truth"] == episode["total"] - episode["dropped"] >= 5
+    assert 0.0 < episode["C"] <= episode["C_planned"] < episode["C"] + 0.03

@@ -175,6 +175,13 @@ class SimConfig:
     """RGBD camera over the source area, 1.8 m above the table: a casual pile of 20 boxes stands up to 0.8 m."""
     container_camera: CameraConfig = CameraConfig(eye_m=(0.0, 0.52, 1.75), target_m=(0.0, 0.52, 0.75))
     """RGBD camera over the container(s), 1 m above the table."""
+    held_box_tip_m: Vec3 = (3.0, 0.0, 1.5)
+    """Where the suction tip holds a picked box over the measuring camera (world, m; tip pointing down),
+    far from everything else, so that the camera sees the box alone."""
+    held_box_camera: CameraConfig = CameraConfig(eye_m=(3.0, 0.0, 0.6), target_m=(3.0, 0.0, 1.5), fx=500.0,
+                                                 fy=500.0)
+    """Measuring camera looking straight up at the held box's bottom face from 0.9 m below the tip: it sees
+    the face opposite the grasped one, whose distance from the tip is the box's hidden extent."""
     overview_camera: CameraConfig = CameraConfig(
         eye_m=(1.7, 0.0, 1.9), target_m=(0.0, 0.0, 0.85), up_world=(0.0, 0.0, 1.0), fx=450.0, fy=450.0)
     """Oblique view of the whole cell, for figures only."""

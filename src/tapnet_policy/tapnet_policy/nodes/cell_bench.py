@@ -38,6 +38,8 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     parser.add_argument("--target", choices=("single", "multi-all", "multi-last"), default="multi-last")
     parser.add_argument("--perception", choices=("rgbd", "truth"), default="rgbd")
     parser.add_argument("--motion", choices=("plan", "teleport"), default="teleport")
+    parser.add_argument("--measure-held", action=argparse.BooleanOptionalAction, default=True,
+                        help="re-measure a picked box with an uncertain extent before placing it")
     parser.add_argument("--timeout", type=float, default=7200.0, help="per policy, seconds")
     return parser.parse_args(argv)
 
@@ -79,7 +81,8 @@ def table(summary: dict) -> str:
 def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    summary = {"modes": {"perception": args.perception, "motion": args.motion, "target": args.target,
+    summary = {"modes": {"perception": args.perception, "motion": args.motion, "measure_held": args.measure_held,
+                         "target": args.target,
                          "boxes": args.boxes, "episodes": args.episodes, "seed": args.seed}, "policies": {}}
     code = 0
     for spec in args.policies:
@@ -87,7 +90,8 @@ def run(args: argparse.Namespace) -> int:
         cell_args = launch_cell.parse_args(
             ["--episodes", str(args.episodes), "--seed", str(args.seed), "--boxes", str(args.boxes),
              "--target", args.target, "--policy", spec, "--perception", args.perception, "--motion", args.motion,
-             "--no-bag-images", "--timeout", str(args.timeout), "--out", str(folder)])
+             "--no-bag-images", "--timeout", str(args.timeout), "--out", str(folder),
+             "--measure-held" if args.measure_held else "--no-measure-held"])
         code |= launch_cell.run(cell_args)
         summary["policies"][spec] = policy_summary(json.loads((folder / "summary.json").read_text()))
         (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")

@@ -4,9 +4,13 @@
 finds no feasible placement in a multi setting, and stops when the source is empty or nothing more fits.
 
 A failed plan or execution is reported and the policy is asked for another box (``exclude_box_ids``); a
-policy that is down or restarting is waited for. Each finished episode prints one ``CELL_EVENT {json}`` line
+policy that is down or restarting is waited for. With ``measure_held`` (teleport motion), a chosen box with
+an uncertain extent is first shown held to the sim's measuring camera (``sim/present_held_box``), measured
+(``tapnet_perception.held_box``) and planned again with its measured size (``only_box_id``); when the
+policy packs nothing, a box that only its uncertain extent makes too large is picked and measured
+(``tapnet_policy.held_measure``). Each finished episode prints one ``CELL_EVENT {json}`` line
 and writes ``<out_dir>/episode_<k>.png``; its ``phase_s`` says where the episode's wall time went (reset,
-perceive, ask, execute, capture, render; seconds).
+perceive, ask, measure, execute, capture, render; seconds).
 """
 from __future__ import annotations
 
@@ -24,12 +28,16 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from tapnet_interfaces.action import ExecutePickPlace
 from tapnet_interfaces.msg import CellState, GroundTruth, PlacedBox, SourceScene
-from tapnet_interfaces.srv import Capture, GetNextPick, ResetScene, SwapContainer
-from tapnet_perception.nodes.convert import LATCHED, box_arrays, stamp_ns
+from tapnet_interfaces.srv import Capture, GetNextPick, PresentHeldBox, ResetScene, SwapContainer
+from tapnet_perception.held_box import measure_held_box
+from tapnet_perception.nodes.convert import LATCHED, box_arrays, image_to_array, matrix_to_pose, pose_to_matrix, \
+    set_vector, stamp_ns
+from tapnet_perception.rgbd import RgbdFrame
 
 from ..settings import Target
 from . import episode
 from ..decision import sizes_in_units
+from .. import held_measure
 
 Response = GetNextPick.Response
 EVENT = "CELL_EVENT "
@@ -55,6 +63,7 @@ class OrchestratorNode(Node):
         self.metres_per_unit = param("metres_per_unit", 0.004)
         self.timeout_s = param("timeout_s", 60.0)
         self.max_scene_retries = param("max_scene_retries", 2)
+        self.measure_held = param("measure_held", False)
         self.scene: SourceScene | None = None
         self.truth: GroundTruth | None = None
         self.create_subscription(SourceScene, "source_scene", self.on_scene, LATCHED)
@@ -64,6 +73,7 @@ class OrchestratorNode(Node):
         self.reset = self.create_client(ResetScene, "sim/reset_scene")
         self.capture = self.create_client(Capture, "sim/capture")
         self.swap = self.create_client(SwapContainer, "sim/swap_container")
+        self.present = self.create_client(PresentHeldBox, "sim/present_held_box")
         self.executor_client = ActionClient(self, ExecutePickPlace, "execute_pick_place")
         self.revision = 0
         self.phase_s: dict[str, float] = defaultdict(float)
@@ -125,9 +135,11 @@ class OrchestratorNode(Node):
         state.header.stamp = self.get_clock().now().to_msg()
         self.cell_pub.publish(state)
 
-    def ask(self, sequence: int, excluded: set[int]):
-        """GetNextPick, waiting out a policy that is down or restarting (POLICY_ERROR, no service)."""
-        request = GetNextPick.Request(scene_sequence=sequence, only_box_id=-1, exclude_box_ids=sorted(excluded))
+    def ask(self, sequence: int, excluded: set[int], request: GetNextPick.Request | None = None):
+        """GetNextPick (``request``, or any box but ``excluded``), waiting out a policy that is down or
+        restarting (POLICY_ERROR, no service)."""
+        request = request or GetNextPick.Request(scene_sequence=sequence, only_box_id=-1,
+                                                 exclude_box_ids=sorted(excluded))
         deadline = time.monotonic() + self.timeout_s
         while True:
             try:
@@ -139,6 +151,58 @@ class OrchestratorNode(Node):
             if time.monotonic() > deadline:
                 return reply
             time.sleep(0.2)
+
+    def measured_plan(self, sequence: int, box, world_T_tip_pick: np.ndarray):
+        """(plan, "") for perceived ``box`` (a DetectedBox) measured as held by a tip at ``world_T_tip_pick``,
+        or (None, why)."""
+        box_id = box.id
+        with self.phase("measure"):
+            shown = self.call(self.present, PresentHeldBox.Request(box_pose=box.pose, size=box.size,
+                                                                   tip_pose=matrix_to_pose(world_T_tip_pick)),
+                              "sim/present_held_box")
+            if not shown.success:
+                return None, f"measure: {shown.message}"
+            camera_T = pose_to_matrix(shown.camera_pose)
+            frame = RgbdFrame(color=image_to_array(shown.color), depth=image_to_array(shown.depth),
+                              K=np.asarray(shown.camera_info.k, float).reshape(3, 3), world_T_camera=camera_T,
+                              support_z=float(camera_T[2, 3]) - 1.0)  # held boxes rest on nothing
+            world_T_tip_held = pose_to_matrix(shown.held_tip_pose)
+            measured = measure_held_box(frame, world_T_tip_held)
+        if measured.status != "ok":
+            return None, f"measure: box {box_id} held: {measured.status}"
+        request = GetNextPick.Request(scene_sequence=sequence, only_box_id=box_id)
+        set_vector(request.measured_size, measured.size)
+        request.measured_pose = matrix_to_pose(held_measure.picked_pose(world_T_tip_pick, world_T_tip_held,
+                                                                         measured.world_T_box))
+        with self.phase("ask"):
+            reply = self.ask(sequence, set(), request)
+        if reply is None or reply.status != Response.OK:
+            return None, f"measure: box {box_id} measured {np.round(measured.size, 3).tolist()} m: " \
+                         f"{reply.message if reply else 'no answer'}"
+        return reply.plan, ""
+
+    @staticmethod
+    def perceived(scene: SourceScene, box_id: int):
+        """The scene's DetectedBox of id ``box_id``."""
+        return next(b for b in scene.boxes if b.id == box_id)
+
+    def measure_too_large(self, scene: SourceScene, skip: set[int]):
+        """(plan, failures) for the first box that only its uncertain extent made too large and that,
+        measured, the policy can place; (None, failures) when there is none."""
+        ids, sizes_m, poses = box_arrays(scene.boxes)
+        mb = [(e.src, e.dst) for e in scene.edges if e.kind == held_measure.MB]
+        container_m = np.asarray(self.container_size, float) * self.metres_per_unit
+        failures = []
+        for box_id in held_measure.worth_measuring(ids, sizes_m, poses, [b.uncertain for b in scene.boxes], mb,
+                                                  container_m, skip):
+            index = int(np.flatnonzero(ids == box_id)[0])
+            plan, why = self.measured_plan(scene.sequence, self.perceived(scene, box_id),
+                                           held_measure.top_tip_pose(poses[index], sizes_m[index]))
+            if plan is not None:
+                return plan, failures
+            failures.append(why)
+            skip.add(box_id)
+        return None, failures
 
     def on_executor(self, send, *args):
         """The future that ``send(*args)`` returns, called on the executor's thread.
@@ -198,6 +262,20 @@ class OrchestratorNode(Node):
                     break
                 stamp = self.capture_stamp()
                 continue
+            plan = reply.plan
+            if reply.status == Response.NO_FEASIBLE_PLACEMENT and self.measure_held:
+                plan, measure_failures = self.measure_too_large(scene, excluded)
+                failures += measure_failures
+                if plan is not None:
+                    reply.status = Response.OK
+            elif self.measure_held and any(self.perceived(scene, plan.box_id).uncertain):
+                measured, why = self.measured_plan(scene.sequence, self.perceived(scene, plan.box_id),
+                                                   pose_to_matrix(plan.pick_pose))
+                if measured is None:
+                    failures.append(why)
+                    excluded.add(plan.box_id)
+                    continue
+                plan = measured
             if reply.status == Response.NO_FEASIBLE_PLACEMENT:
                 if excluded and retries < self.max_scene_retries:
                     retries, excluded = retries + 1, set()
@@ -217,7 +295,6 @@ class OrchestratorNode(Node):
                 status = "done" if not self.target.multi else f"stuck: {reply.message}"
                 break
             attempts += 1
-            plan = reply.plan
             with self.phase("execute"):
                 success, message = self.execute(plan)
             if success:

@@ -22,8 +22,8 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from tapnet_interfaces.msg import EMS, CellState, PickPlan, SourceScene
 from tapnet_interfaces.srv import GetNextPick
-from tapnet_perception.nodes.convert import LATCHED, box_arrays, matrix_to_pose, precedence_from_msgs, \
-    set_vector, vector
+from tapnet_perception.nodes.convert import LATCHED, box_arrays, matrix_to_pose, pose_to_matrix, \
+    precedence_from_msgs, set_vector, vector
 from tapnet_perception.nodes.markers import box_markers
 from tapnet_perception.precedence import Precedence
 from visualization_msgs.msg import MarkerArray
@@ -114,9 +114,14 @@ class PolicyNode(Node):
                 return Response.INVALID_REQUEST, f"only_box_id {request.only_box_id} is not in scene {scene.msg.sequence}"
             if not np.all(np.isfinite(measured)) or measured.min() <= 0.0:
                 return Response.INVALID_REQUEST, f"only_box_id needs a positive measured_size, got {measured.tolist()}"
+            q, position = request.measured_pose.orientation, request.measured_pose.position
+            pose_numbers = np.array([q.x, q.y, q.z, q.w, position.x, position.y, position.z])
+            if not np.all(np.isfinite(pose_numbers)) or abs(np.linalg.norm(pose_numbers[:4]) - 1.0) > 1e-3:
+                return Response.INVALID_REQUEST, "only_box_id needs a finite measured_pose with a unit quaternion"
+            measured_pose = pose_to_matrix(request.measured_pose)
             held = int(np.flatnonzero(ids == request.only_box_id)[0])
-            sizes_m = sizes_m.copy()
-            sizes_m[held] = measured
+            sizes_m, poses = sizes_m.copy(), poses.copy()
+            sizes_m[held], poses[held] = measured, measured_pose
         elif request.only_box_id != -1:
             return Response.INVALID_REQUEST, f"only_box_id {request.only_box_id} is neither -1 nor a box id"
         if not np.all(np.isfinite(sizes_m)) or sizes_m.min() <= 0.0:

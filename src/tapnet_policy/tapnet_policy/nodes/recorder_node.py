@@ -13,11 +13,17 @@ import rclpy
 from ament_index_python.packages import get_package_share_directory
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.qos import QoSProfile
 from tapnet_perception.nodes.convert import LATCHED, RELIABLE_SENSOR, SENSOR
 
 from .bag import BagWriter, typestore_with
 
-QOS = {"latched": LATCHED, "sensor": SENSOR, "reliable": RELIABLE_SENSOR, "default": 10}
+QOS = {"latched": QoSProfile(depth=100, history=LATCHED.history, reliability=LATCHED.reliability,
+                             durability=LATCHED.durability),
+       "sensor": SENSOR, "reliable": RELIABLE_SENSOR, "default": 10}
+"""What the recorder subscribes with. Latched topics keep one message for late joiners, but the recorder
+must take every one: with a history of one, a message that arrived while the recorder was still writing
+the previous was overwritten in its queue (a loaded test run lost 2 of 8 chosen-pick markers)."""
 
 
 def message_class(msgtype: str):

@@ -6,7 +6,8 @@ camera's ``<camera>_camera/color/image_raw`` (rgb8), ``<camera>_camera/depth/ima
 OpenCV frame) and the evaluation-only latched ``sim/ground_truth``; ``joint_states`` at ``joint_state_hz``.
 It serves the arm as the ``sim/execute_trajectory`` action and the vacuum as ``sim/suction``
 (std_srvs/SetBool), and the cell as ``sim/reset_scene``, ``sim/capture``, ``sim/teleport_box`` and
-``sim/swap_container``. With ``autostart`` it configures and activates itself.
+``sim/swap_container``, and ``sim/present_held_box`` (the measuring camera's view of a box as if lifted
+by the suction tip, for re-measuring its hidden extent in teleport mode). With ``autostart`` it configures and activates itself.
 
 Every pybullet call runs on the main thread (``SimThread``), which made the client and its EGL context:
 callbacks run in executor threads and hand their simulator work over. So EGL renders here too, and the
@@ -29,7 +30,7 @@ from std_msgs.msg import Header
 from std_srvs.srv import SetBool
 from tapnet_interfaces.action import ExecuteTrajectory
 from tapnet_interfaces.msg import GroundTruth
-from tapnet_interfaces.srv import Capture, ResetScene, SwapContainer, TeleportBox
+from tapnet_interfaces.srv import Capture, PresentHeldBox, ResetScene, SwapContainer, TeleportBox
 from tapnet_perception.nodes.convert import LATCHED, array_to_image, image_qos, camera_info, detected_box, \
     matrix_to_pose, pose_to_matrix, vector
 from tapnet_policy.generators import generate, source_layout
@@ -76,6 +77,7 @@ class SimNode(LifecycleNode):
         for srv_type, name, callback in ((ResetScene, "sim/reset_scene", self.on_reset_scene),
                                          (Capture, "sim/capture", self.on_capture),
                                          (TeleportBox, "sim/teleport_box", self.on_teleport_box),
+                                         (PresentHeldBox, "sim/present_held_box", self.on_present_held_box),
                                          (SwapContainer, "sim/swap_container", self.on_swap_container),
                                          (SetBool, "sim/suction", self.on_suction)):
             self.create_service(srv_type, name, lambda request, response, cb=callback: self.sim.call(cb, request, response),
@@ -177,10 +179,7 @@ class SimNode(LifecycleNode):
             response.success, response.message = False, "sim is not active"
             return response
         scene = self.cell.scene
-        truth = scene.boxes()
-        tops = np.array([teleport.top_centre(b.world_T_box, b.size_m) for b in truth]).reshape(-1, 3)
-        candidates = [b.box_id for b in truth if b.box_id not in self.shipped
-                      and b.box_id not in scene.container_contents()[0]]
+        truth, tops, candidates = self.source_candidates()
         world_T_perceived = pose_to_matrix(request.pick_pose)
         perceived_top = teleport.top_centre(world_T_perceived, vector(request.size))
         box_id = teleport.nearest_box(tops, candidates, perceived_top)
@@ -200,6 +199,36 @@ class SimNode(LifecycleNode):
         scene.settle()
         response.placed_pose = matrix_to_pose(scene.world_T_box(box_id))
         response.success, response.message, response.box_id = True, "teleported", box_id
+        return response
+
+    def source_candidates(self) -> tuple[list, np.ndarray, list[int]]:
+        """Ground truth, each box's top-face centre (n, 3), and the ids still in the source."""
+        scene = self.cell.scene
+        truth = scene.boxes()
+        tops = np.array([teleport.top_centre(b.world_T_box, b.size_m) for b in truth]).reshape(-1, 3)
+        contents = scene.container_contents()[0]
+        return truth, tops, [b.box_id for b in truth if b.box_id not in self.shipped and b.box_id not in contents]
+
+    def on_present_held_box(self, request, response):
+        response.box_id = -1
+        if not self.active:
+            response.success, response.message = False, "sim is not active"
+            return response
+        _, tops, candidates = self.source_candidates()
+        world_T_tip = pose_to_matrix(request.tip_pose)
+        perceived_top = teleport.top_centre(pose_to_matrix(request.box_pose), vector(request.size))
+        box_id = teleport.nearest_box(tops, candidates, perceived_top)
+        if box_id < 0:
+            response.success = False
+            response.message = f"no source box has its top face near {np.round(perceived_top, 3).tolist()}"
+            return response
+        frame, held_tip = self.cell.show_held_box(box_id, world_T_tip, self.rng)
+        rig = self.cell.cameras["held_box"]
+        header = Header(stamp=self.get_clock().now().to_msg(), frame_id="held_box_camera_optical")
+        response.held_tip_pose, response.camera_pose = matrix_to_pose(held_tip), matrix_to_pose(rig.world_T_camera)
+        response.color, response.depth = array_to_image(frame.color, header), array_to_image(frame.depth, header)
+        response.camera_info = camera_info(rig.K, rig.config.width, rig.config.height, header)
+        response.success, response.message, response.box_id = True, "shown", box_id
         return response
 
     def on_swap_container(self, request, response):

@@ -1,0 +1,55 @@
+"""Re-measuring a picked box before it is placed (paper sec. 3.1), the cell's side, without ROS.
+
+From one view above the pile a box's hidden extent is a guess: its unseen bottom is put on the highest
+lower level around it, and a box resting on boxes it covers completely comes out far too tall (in the
+simulated cell up to 0.5 m for a 0.2 m box, larger than the container, so the policy could not pack it
+at all). The paper's remedy: pick the box by a free face, measure it held in front of a camera that
+sees the opposite face (``tapnet_perception.held_box``), then choose its placement with the measured
+size (``GetNextPick`` with ``only_box_id``). This module holds the geometry the orchestrator needs for
+that: the tip pose on a box's top face, the measured box's pose back where it was picked, and which
+boxes are worth measuring when the policy finds nothing to pack.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .decision import face_tool_pose
+
+MB = 0
+"""PrecedenceEdge.MB: the edge's src lies on top of its dst."""
+
+
+def up_face(world_T_box: np.ndarray) -> tuple[int, int]:
+    """(local axis, side +-1) of the box face that looks most upward."""
+    axis = int(np.argmax(np.abs(world_T_box[2, :3])))
+    return axis, 1 if world_T_box[2, axis] > 0 else -1
+
+
+def top_tip_pose(world_T_box: np.ndarray, size_m) -> np.ndarray:
+    """(4, 4) suction tip pose on the centre of the box's upward face, z into the box."""
+    axis, side = up_face(world_T_box)
+    return face_tool_pose(world_T_box, size_m, axis, side)
+
+
+def picked_pose(world_T_tip_pick: np.ndarray, world_T_tip_held: np.ndarray,
+                world_T_box_held: np.ndarray) -> np.ndarray:
+    """The measured box's world_T_box where it was picked: the box moves rigidly with the tip, so its
+    pose relative to the tip while held (where it was measured) is its pose relative to the tip at the pick."""
+    return world_T_tip_pick @ np.linalg.inv(world_T_tip_held) @ world_T_box_held
+
+
+def worth_measuring(ids, sizes_m, poses, uncertain, mb_edges, container_m, skip) -> list[int]:
+    """Ids of the boxes to pick and measure when the policy packs nothing: as perceived they fit the
+    container in no orientation (so the policy left them out) and an extent of theirs is uncertain,
+    nothing lies on them, they are not in ``skip``; highest top first (the likeliest to be free).
+    ``mb_edges`` are (src, dst) id pairs, ``container_m`` the container's inner size."""
+    covered = {dst for _, dst in mb_edges}
+    room = np.sort(np.asarray(container_m, float))
+    chosen = []
+    for box_id, size, pose, unsure in zip(ids, sizes_m, poses, uncertain):
+        fits = np.all(np.sort(np.asarray(size, float)) <= room)  # in some orientation
+        if box_id in covered or box_id in skip or fits or not np.any(unsure):
+            continue
+        axis, _ = up_face(pose)
+        chosen.append((pose[2, 3] + abs(pose[2, axis]) * size[axis] / 2, int(box_id)))
+    return [box_id for _, box_id in sorted(chosen, reverse=True)]

@@ -1,0 +1,39 @@
+"""The simulator's stand-in for holding a picked box over the measuring camera, measured by perception."""
+import numpy as np
+
+from tapnet_perception.held_box import measure_held_box
+from tapnet_perception.rgbd import RgbdFrame
+from tapnet_sim.cell import Cell
+from tapnet_sim.config import SimConfig
+from tapnet_sim.nodes.teleport import top_centre
+
+
+def test_show_held_box__perception_measures_the_true_extents_and_the_pile_stays_put():
+    config = SimConfig()
+    sizes = np.array([[60, 45, 30], [50, 40, 70], [35, 30, 40]])
+    with Cell(config, prefer_egl=False) as cell:
+        cell.scene.add_boxes_stacked(sizes, np.random.default_rng(4))
+        truth = cell.scene.boxes()
+        box = max(truth, key=lambda b: top_centre(b.world_T_box, b.size_m)[2])  # the highest: its top is free
+        up = int(np.argmax(np.abs(box.world_T_box[2, :3])))  # the local axis nearest world z
+        tip = np.eye(4)
+        tip[:3, :3] = _z_along(box.world_T_box[:3, :3], up)
+        tip[:3, 3] = top_centre(box.world_T_box, box.size_m)
+        before = [b.world_T_box for b in cell.scene.boxes()]
+        frame, world_T_tip = cell.show_held_box(box.box_id, tip)
+        after = [b.world_T_box for b in cell.scene.boxes()]
+        camera = cell.cameras["held_box"]
+        measured = measure_held_box(RgbdFrame(frame.color, frame.depth, camera.K, camera.world_T_camera, -10.0),
+                                    world_T_tip)
+    assert measured.status == "ok"
+    grasp_axis_extent = box.size_m[up]
+    across = sorted(np.delete(box.size_m, up), reverse=True)
+    np.testing.assert_allclose(measured.size, [*across, grasp_axis_extent], atol=0.003)
+    np.testing.assert_allclose(np.array(after), np.array(before), atol=1e-9)
+
+
+def _z_along(rotation: np.ndarray, up: int) -> np.ndarray:
+    """A tip rotation whose z points down into the box along its local axis `up` (a right-handed frame)."""
+    down = -rotation[:, up] * np.sign(rotation[2, up])
+    x = rotation[:, (up + 1) % 3]
+    return np.column_stack([x, np.cross(down, x), down])
