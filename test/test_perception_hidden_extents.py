@@ -59,3 +59,17 @@ def test_hidden_extents__side_cut_by_the_border_or_beside_a_lower_box_stays():
     assert boxes[0].size[0] == pytest.approx(0.10)
     assert boxes[2].size[0] == pytest.approx(0.10)
     assert boxes[2].size[2] == pytest.approx(0.08)  # and it does not rest on the lower box beside it
+
+
+def test_hidden_extents__a_lower_neighbour_reaching_a_sliver_under_a_box_is_not_its_support():
+    box = cuboid((0.0, 0.0), (0.10, 0.10, 0.16), TABLE_Z + 0.16)  # estimated down to the table
+    beside = cuboid((0.095, 0.0), (0.10, 0.10, 0.06), TABLE_Z + 0.06)  # overlaps it 5 mm x 10 cm
+    under = cuboid((0.03, 0.0), (0.10, 0.10, 0.06), TABLE_Z + 0.06)  # under 70 % of it
+    assert complete_hidden_extents([box, beside])[0].size[2] == pytest.approx(0.16)
+    assert complete_hidden_extents([box, under])[0].size[2] == pytest.approx(0.10)
+
+
+def test_hidden_extents__a_top_closer_than_the_thinnest_box_is_not_a_support():
+    box = cuboid((0.0, 0.0), (0.10, 0.10, 0.16), TABLE_Z + 0.16)
+    just_below = cuboid((0.0, 0.0), (0.30, 0.30, 0.15), TABLE_Z + 0.15)  # 1 cm below its top
+    assert complete_hidden_extents([box, just_below])[0].size[2] == pytest.approx(0.16)

@@ -11,7 +11,7 @@ position is seen for sure; the bottom is found in this order:
 1. a side face reaching down to the support plane: the box stands on it, height known;
 2. the highest *level* in the ring just outside the footprint, a depth below the top that at least
    ``level_fraction`` of the ring shares (the top of a box it may rest on), never above what the side
-   faces show; a median of the whole ring, as before, mixed the table seen past an overhang with the
+   faces show nor less than ``min_height_m`` below the top; a median of the whole ring, as before, mixed the table seen past an overhang with the
    box underneath and gave heights between the two;
 3. otherwise the support plane under the lowest top corner (a box standing on the table, sides hidden).
 
@@ -46,6 +46,17 @@ class CuboidConfig:
     """Heights within this of each other are one level (side face bottom vs support, ring vs support)."""
     level_fraction: float = 0.25
     """A surface around a footprint is a level the box may stand on when this fraction of the ring lies on it."""
+    level_min_sides: int = 2
+    """A level the box stands on shows beyond at least this many sides of its footprint: a box on another
+    box sees that box's top around it, a box on the table beside a narrower lower box sees the lower top
+    beyond one side only. Any ring point counts for a side: a lower box wider than the side also shows
+    at the corners and still passes, but asking for a share of each side lost more boxes that do rest
+    on others (development seeds 5000-5024, colour: precedence F1 0.766 with any point, 0.758 with 10 %
+    of a side, 0.742 with 25 %; 0.763 without the rule)."""
+    min_height_m: float = 0.02
+    """A level less than this below the top is not what the box stands on: no box the cell handles is that
+    thin. (A box top level with the source-area wall saw the wall's top edge 15 mm below as its support,
+    became a 15 mm box and was dropped as a sliver.)"""
 
 
 @dataclass(frozen=True)
@@ -155,20 +166,25 @@ def _height(rect, axes, lo, hi, top_height, side_depth, surroundings, support_z,
             & (below > config.support_tolerance_m))
     if not ring.any():
         return max(side_depth, to_support), False
-    return _highest_level(below[ring], side_depth, to_support, config), False
+    axis = np.argmax(offset[ring] - half, axis=1)  # the side of the footprint each ring point lies beyond
+    side = 2 * axis + (local[ring, axis] > centre[axis])
+    return _highest_level(below[ring], side, side_depth, to_support, config), False
 
 
-def _highest_level(below: np.ndarray, side_depth: float, to_support: float, config) -> float:
+def _highest_level(below: np.ndarray, side: np.ndarray, side_depth: float, to_support: float, config) -> float:
     """Depth under the top (m) of the highest surface in the ring around a footprint, or of the support.
 
-    ``below`` ``(m,)``: how far each ring point lies under the top. A *level* is a depth that at least
-    ``level_fraction`` of the ring shares (within ``support_tolerance_m``); the highest level that is not
-    above what the side faces show is taken, else the support plane under the lowest corner.
+    ``below`` ``(m,)``: how far each ring point lies under the top; ``side`` ``(m,)`` the side of the
+    footprint it lies beyond (0..3). A *level* is a depth that at least ``level_fraction`` of the ring
+    shares (within ``support_tolerance_m``), with points beyond at least ``level_min_sides`` sides; the highest level that
+    is not above what the side faces show nor within ``min_height_m`` of the top is taken, else the
+    support plane under the lowest corner.
     """
     tol = config.support_tolerance_m
-    candidates = np.sort(below[(below >= side_depth - tol) & (below < to_support - tol)])
+    lowest = max(side_depth - tol, config.min_height_m)
+    candidates = np.sort(below[(below >= lowest) & (below < to_support - tol)])
     count = np.searchsorted(candidates, candidates + tol, side="right") - np.searchsorted(candidates, candidates - tol)
-    levels = candidates[count >= config.level_fraction * len(below)]
-    if not len(levels):
-        return to_support
-    return float(np.median(candidates[np.abs(candidates - levels[0]) <= tol]))
+    for level in candidates[count >= config.level_fraction * len(below)]:
+        if len(np.unique(side[np.abs(below - level) <= tol])) >= config.level_min_sides:
+            return float(np.median(candidates[np.abs(candidates - level) <= tol]))
+    return to_support

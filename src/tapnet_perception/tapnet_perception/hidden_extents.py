@@ -12,7 +12,8 @@ hides a box is usually another box that was found too:
    hence the small fraction (see its docstring).
 2. *The bottom of a box standing on other boxes.* When the height was not seen (no side face down to the
    support), the box rests on the highest lower top whose footprint overlaps its own by at least
-   ``min_support_overlap_m2`` (after step 1, so that a box hidden under this one counts with the part
+   ``min_support_overlap_m2`` and ``min_support_fraction`` of it, at least ``min_height_m`` below its top
+   (after step 1, so that a box hidden under this one counts with the part
    of it that is hidden). Without such a box the estimate of ``fit_cuboid`` (surroundings or support
    plane) stays.
 
@@ -48,6 +49,15 @@ class HiddenExtentConfig:
     """Tops less than this below a box's top are at its level: beside it, not under it."""
     min_support_overlap_m2: float = 4e-4
     """Footprints must overlap this much (2 cm x 2 cm) for one box to rest on the other."""
+    min_support_fraction: float = 0.4
+    """... and that overlap must cover this fraction of the box's own footprint. A lower neighbour beside
+    the box, its hidden side moved a little under it (step 1), overlaps it in a sliver along one side;
+    taking such a neighbour for the support was the commonest wrong height (on development seeds
+    5000-5024, colour look: precedence F1 0.68 with any 2 cm x 2 cm overlap, 0.76 with 40 %, 0.76 without
+    step 2 at all)."""
+    min_height_m: float = 0.02
+    """A top less than this below a box's top is not what it rests on: no box the cell handles is that
+    thin (``CuboidConfig.min_height_m``); it is a lower neighbour whose hidden side reached under it."""
 
 
 def complete_hidden_extents(boxes: list[Cuboid], config: HiddenExtentConfig = HiddenExtentConfig()) -> list[Cuboid]:
@@ -106,16 +116,17 @@ def _rest_on_boxes_below(i: int, boxes: list[Cuboid], config: HiddenExtentConfig
         return box
     top, normal = _top_centre(box), box.world_T_box[:3, 2]
     footprint = _footprint(box)
+    least = max(config.min_support_overlap_m2, config.min_support_fraction * abs(cv2.contourArea(footprint)))
     gap = None
     for k, other in enumerate(boxes):
         if k == i:
             continue
         area, overlap = cv2.intersectConvexConvex(footprint, _footprint(other))
-        if area < config.min_support_overlap_m2 or overlap is None:
+        if area < least or overlap is None:
             continue
         xy = overlap.reshape(-1, 2).astype(float).mean(axis=0)
         below = _top_height_at(box, xy) - _top_height_at(other, xy)
-        if below > config.level_tolerance_m and (gap is None or below < gap):
+        if below >= max(config.level_tolerance_m, config.min_height_m) and (gap is None or below < gap):
             gap = below
     if gap is None:
         return box

@@ -113,16 +113,11 @@ def _obb_overlap(rotation, centre, half, rotations, centres, halves) -> np.ndarr
     m = len(centres)
     overlap = np.ones(m, bool)
     for k in range(m):
-        axes = [rotation[:, a] for a in range(3)] + [rotations[k][:, b] for b in range(3)]
-        axes += [np.cross(rotation[:, a], rotations[k][:, b]) for a in range(3) for b in range(3)]
-        delta = centres[k] - centre
-        for axis in axes:
-            length = np.linalg.norm(axis)
-            if length < 1e-9:
-                continue
-            axis = axis / length
-            reach = np.abs(rotation.T @ axis) @ half + np.abs(rotations[k].T @ axis) @ halves[k]
-            if abs(delta @ axis) >= reach:
-                overlap[k] = False
-                break
+        # The 15 candidate axes as rows: both boxes' face normals and the 9 cross products of their edges.
+        crosses = np.cross(rotation.T[:, None, :], rotations[k].T[None, :, :]).reshape(9, 3)
+        axes = np.vstack([rotation.T, rotations[k].T, crosses])
+        lengths = np.linalg.norm(axes, axis=1)
+        axes = axes[lengths >= 1e-9] / lengths[lengths >= 1e-9, None]
+        reach = np.abs(axes @ rotation) @ half + np.abs(axes @ rotations[k]) @ halves[k]
+        overlap[k] = not np.any(np.abs(axes @ (centres[k] - centre)) >= reach)
     return overlap

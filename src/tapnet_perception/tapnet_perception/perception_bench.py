@@ -11,6 +11,12 @@ one rasterised from the settled true poses. ``heightmap_within_1_unit`` is over 
 observed; cells hidden in perspective shadows are filled conservatively (occupied, see
 ``container_perception``), and ``heightmap_within_1_unit_all_cells`` counts them too.
 
+Each source scene's ``packing`` lists the correct detections (not cut by the border) with the true box
+each matched: sizes (m) and ``world_T_box`` (16 numbers, row-major) of both and whether the true box
+has a free top, so that
+``tools/perception_compactness.py`` can pack the same boxes once as perceived and once as they are
+(perception may not import the policy, which packs).
+
 The simulator is imported with ``importlib`` inside functions: perception itself depends on no other
 tapnet package (the import-direction test checks the static imports).
 
@@ -85,12 +91,18 @@ def score_source_scene(seed: int, look: str, noise: bool, n_boxes: int) -> dict:
             yaw.append(yaw_k)
             tilt.append(tilt_k)
     relevant = free | np.isin(np.arange(len(true_sizes)), matched)
+    found = np.flatnonzero((matched >= 0) & ~truncated)
+    packing = {"metres_per_unit": cell.config.scale.metres_per_unit, "support_z": frame.support_z,
+               "free_top": free[matched[found]].tolist(), "true_sizes_m": true_sizes[matched[found]].tolist(),
+               "true_world_T_box": true_poses[matched[found]].reshape(-1, 16).tolist(),
+               "sizes_m": sizes[found].tolist(), "world_T_box": poses[found].reshape(-1, 16).tolist()}
     tp, fp, fn = scoring.precedence_counts(true_sizes, true_poses, sizes, poses, matched, frame.support_z, relevant)
     return {"seed": seed, "status": result.status, "boxes": len(true_sizes), "free_tops": int(free.sum()),
             "recalled": int(np.isin(np.flatnonzero(free), matched).sum()), "detections": int((~truncated).sum()),
             "correct": int(((matched >= 0) & ~truncated).sum()), "truncated": int(truncated.sum()),
             "seen_size_errors_m": seen_errors, "estimated_size_errors_m": estimated_errors, "yaw_errors_deg": yaw,
-            "tilt_errors_deg": tilt, "edges_tp_fp_fn": [tp, fp, fn], "cpu_ms": cpu_ms, "wall_ms": wall_ms}
+            "tilt_errors_deg": tilt, "edges_tp_fp_fn": [tp, fp, fn], "cpu_ms": cpu_ms, "wall_ms": wall_ms,
+            "packing": packing}
 
 
 def true_heightmap(poses: np.ndarray, sizes: np.ndarray, grid: ContainerGrid) -> np.ndarray:

@@ -3,8 +3,9 @@
 The pipeline (paper sec. 3.1, "workspace state analysis"), geometry first:
 back-project the depth to world points, estimate normals on a smoothed copy, segment planar faces
 (``face_segmentation``), fit each face with a rectangle and test its sides (``face_rectangle``), group
-faces into boxes and fit a cuboid to each group (``cuboid_fit``), then complete the extents that no
-single box shows from the other boxes of the frame (``hidden_extents``). The depth is smoothed first
+faces into boxes and fit a cuboid to each group (``cuboid_fit``), join the pieces of a top that a box
+lying across it splits (``split_tops``), then complete the extents that no single box shows from the
+other boxes of the frame (``hidden_extents``). The depth is smoothed first
 (``point_cloud.denoise_depth``) so that the same thresholds hold for a noisy sensor. Nothing here
 knows how the boxes look, how large they are or how many there are; the only scene knowledge is the
 support plane's height.
@@ -26,6 +27,7 @@ from .face_segmentation import SegmentationConfig, opened, outline, pixels_by_la
 from .hidden_extents import HiddenExtentConfig, complete_hidden_extents
 from .point_cloud import backproject, denoise_depth, estimate_normals, smooth_points
 from .rgbd import BadInput, RgbdFrame, checked
+from .split_tops import SplitTopConfig, merge_split_tops
 
 
 @dataclass(frozen=True)
@@ -36,6 +38,8 @@ class SourcePerceptionConfig:
     """Face segmentation."""
     cuboid: CuboidConfig = field(default_factory=CuboidConfig)
     """Face grouping and cuboid fitting."""
+    split_tops: SplitTopConfig = field(default_factory=SplitTopConfig)
+    """Pieces of one top, split by a box lying across it, joined into one box."""
     hidden: HiddenExtentConfig = field(default_factory=HiddenExtentConfig)
     """Hidden extents completed from the other boxes of the frame."""
     denoise_diameter_px: int = 7
@@ -48,6 +52,15 @@ class SourcePerceptionConfig:
     """Boxes with any seen extent below this are not boxes the cell handles (wall tops, slivers) (m)."""
     max_face_rms_m: float = 0.003
     """Faces less flat than this (RMS distance from their plane) are not box faces (m)."""
+    ledge_width_m: float = 0.03
+    """A top narrower than this that touches a wider top and nearly continues its plane (``ledge_angle_deg``,
+    ``ledge_offset_m``) is a rim beside that box, not a box: the blend of a box's edge with the source-area
+    wall's top next to it, or a sliver of the same top cut off by depth noise. (A partly covered box's
+    visible strip lies a box's thickness below the box on it and stays.)"""
+    ledge_angle_deg: float = 20.0
+    """See ``ledge_width_m``."""
+    ledge_offset_m: float = 0.01
+    """See ``ledge_width_m``."""
     min_top_fill: float = 0.6
     """A top must cover at least this fraction of its rectangle (occluded tops still do)."""
     surroundings_px: int = 30
@@ -112,9 +125,28 @@ def perceive_source(frame: RgbdFrame, config: SourcePerceptionConfig = SourcePer
         boxes.append(cuboid)
     if not boxes:
         return SourcePerception(status="no_boxes", boxes=[], face_labels=labels)
+    boxes = merge_split_tops(boxes, labels, pixels, frame.depth, frame.color, frame.K, camera_T_world, config.split_tops)
+    boxes = [box for box in boxes if not _is_ledge(box, boxes, pairs, planes, config)]
     boxes = complete_hidden_extents(boxes, config.hidden)
     status = "partial_view" if any(box.truncated for box in boxes) else "ok"
     return SourcePerception(status=status, boxes=boxes, face_labels=labels)
+
+
+def _is_ledge(box, boxes, pairs: np.ndarray, planes, config: SourcePerceptionConfig) -> bool:
+    """Whether ``box`` is a narrow rim continuing the top of a wider box it touches (config's ``ledge_*``)."""
+    if box.size[:2].min() >= config.ledge_width_m:
+        return False
+    face = box.faces[0]
+    wider_tops = {other.faces[0] for other in boxes if other.size[:2].min() >= config.ledge_width_m}
+    cos_max = np.cos(np.radians(config.ledge_angle_deg))
+    for a, b in pairs:
+        other = b if a == face else a if b == face else None
+        if other is None or other not in wider_tops:
+            continue
+        plane, own = planes[other], planes[face]
+        if float(plane.normal @ own.normal) > cos_max and abs(plane.distance(own.centroid)) < config.ledge_offset_m:
+            return True
+    return False
 
 
 def _on_border(index: np.ndarray, shape: tuple[int, int], border_px: int) -> bool:
