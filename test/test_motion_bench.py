@@ -72,3 +72,12 @@ def test_dbl_slot__needs_support_under_most_of_the_footprint(pillar_cells, expec
     heights[:pillar_cells, :pillar_cells] = 0.3  # a pillar the box would rest on: 1 % or 64 % of its footprint
     slot = container_map.dbl_slot(heights, np.array([98, 98]), 0.05)
     assert (slot is None) if expected_z is None else slot[2] == pytest.approx(expected_z)
+
+
+def test_dbl_slot__needs_support_on_every_side_of_the_centre():
+    container_map = ContainerMap(CellLayout())
+    heights = np.full((100, 100), 0.3)
+    heights[51:, 51:] = 0.2  # a support under 3 of the 4 quadrants, the centre cell included: 75 %
+    assert container_map.dbl_slot(heights, np.array([98, 98]), 0.05) is None
+    heights[60:, 60:] = 0.3  # a support in the last quadrant too
+    assert container_map.dbl_slot(heights, np.array([98, 98]), 0.05)[2] == pytest.approx(0.3)

@@ -157,16 +157,39 @@ def test_plan_pick_place__box_lying_over_the_target_is_an_infeasible_movement_bl
     assert "held box with box 1" in result.reason and ("(lift)" in result.reason or "(raise)" in result.reason)
 
 
-@pytest.mark.parametrize("gap_m, planned", [(0.001, True), (-0.0005, False)])
-def test_plan_pick_place__box_against_a_source_wall_is_lifted_clear_of_it_or_refused(planner, q_home, gap_m, planned):
-    # The source area's -y wall at y = -0.74. 1 mm off it the margins alone touch, and the lift slides by;
-    # leaning on it, the box would be dragged up the 0.25 m wall: a plain failure, not an infeasible pair.
+@pytest.mark.parametrize("gap_m, escapes", [(0.001, False), (-0.0005, True)])
+def test_plan_pick_place__box_against_a_source_wall_is_lifted_clear_of_it(planner, q_home, gap_m, escapes):
+    # The source area's -y wall at y = -0.74. 1 mm off it the margins alone touch, and the lift slides by
+    # straight up; leaning on it, straight up would drag the box up the 0.25 m wall, so the lift-off moves
+    # it the smallest escape away from the wall (+y) and it rises from there.
     against = SceneBox(0, translation(0.0, -0.74 + 0.05 + gap_m, 0.80), np.array([0.12, 0.10, 0.10]))
-    result = planner.plan_pick_place([against], 0, 4, 1, SLOT_CORNER, SLOT_EXTENT, q_home)
-    assert isinstance(result, PickPlacePlan) == planned, result
-    if not planned:
-        assert "held box with source wall -y" in result.reason and "(lift)" in result.reason
-        assert not result.infeasible
+    plan = planner.plan_pick_place([against], 0, 4, 1, SLOT_CORNER, SLOT_EXTENT, q_home)
+    assert isinstance(plan, PickPlacePlan), plan
+    lift_off = next(seg for seg in plan.segments if seg.name == "lift")
+    world_T_tcp = np.asarray(planner.layout.world_T_base) @ planner.kin.fk(lift_off.q_end)
+    escape_m = planner.config.lift_escapes_m[0] if escapes else 0.0
+    np.testing.assert_allclose(world_T_tcp[:3, 3] - plan.world_T_tool_pick[:3, 3],
+                               [0.0, escape_m, planner.config.lift_off_m], atol=1e-6)
+
+
+@pytest.mark.parametrize("shift_m, planned", [(0.0, True), (0.01, False)])
+def test_plan_pick_place__lift_escapes_a_neighbour_leaning_on_the_side(planner, q_home, shift_m, planned):
+    # A slab tilted 30 degrees whose upper edge reaches over the target's +x side. Touching the target it
+    # leans on it, and the lift-off moves the box away from it (-x), from under it; 1 cm off, it only
+    # overhangs, and the box is not slid out from under it: a plain failure (the slab's bottom lies below
+    # the target's centre, so no movement block either).
+    tilt = np.radians(-30.0)
+    leaning = translation(0.06 + 0.05 + 0.004 + shift_m, -0.5, 0.80)
+    leaning[:3, :3] = [[np.cos(tilt), 0, np.sin(tilt)], [0, 1, 0], [-np.sin(tilt), 0, np.cos(tilt)]]
+    plan = planner.plan_pick_place([TARGET, SceneBox(1, leaning, np.array([0.04, 0.10, 0.20]))], 0, 4, 1,
+                                   SLOT_CORNER, SLOT_EXTENT, q_home)
+    assert isinstance(plan, PickPlacePlan) == planned, plan
+    if planned:
+        lift_off = next(seg for seg in plan.segments if seg.name == "lift")
+        world_T_tcp = np.asarray(planner.layout.world_T_base) @ planner.kin.fk(lift_off.q_end)
+        assert world_T_tcp[0, 3] < plan.world_T_tool_pick[0, 3] - 0.004
+    else:
+        assert "held box with box 1" in plan.reason and "(lift)" in plan.reason and not plan.infeasible
 
 
 @pytest.mark.parametrize("beyond_tip_m, hits", [(0.015, True), (0.021, False)])

@@ -8,7 +8,8 @@ the container at the deepest-bottom-left spot of the container's height map, in 
 90-degree turns. The plan's joint trajectory is executed on the simulated arm, the suction cup switched
 on and off at its dwells, the scene settled; the box's resting pose is compared with the planned one.
 Each pick starts where the last one left the arm. A scene ends when the container or the pickable boxes
-run out.
+run out. Boxes at rest may sleep (Bullet's deactivation, woken by anything moving near them), which
+makes a physics step 2 to 3 times cheaper on average; every control tick is still stepped.
 
 ``--no-sim``: planning only, in the same cell, from its home pose, over random scenes of up to
 ``--clutter`` boxes resting on the source area with random faces down and yaws; the first is grasped from
@@ -59,9 +60,11 @@ SAMPLE_HZ = 100.0
 """Rate the plan is sampled at for the simulator, which interpolates linearly between samples."""
 SUPPORT_FRACTION = 0.6
 """A DBL slot above the container floor needs this share of its footprint's cells within ``SUPPORT_TOL_M``
-of its resting height, the centre cell among them: the box rests on its support instead of tipping."""
-SUPPORT_TOL_M = 0.004
-"""Cells this close below a slot's resting height count as supporting it, metres (one grid unit)."""
+of its resting height, the centre cell among them and some in each quadrant about the centre cell (its
+row and column left out), so the centre of mass lies well inside the support's hull: the box rests on its support instead of tipping."""
+SUPPORT_TOL_M = 0.0015
+"""Cells this close below a slot's resting height count as supporting it, metres: supports in opposite
+quadrants differ by no more, so the box settles within about half a degree of level."""
 SIZE_RANGE_M = (0.06, 0.16)
 """``--no-sim``: box extents are drawn uniformly from this range, metres."""
 _AXIS_UP = (np.array([[0, 0, 1], [0, 1, 0], [-1, 0, 0]], float),  # local X up
@@ -184,8 +187,11 @@ class ContainerMap:
         cells = np.lib.stride_tricks.sliding_window_view(heights, (fx, fy))  # (X - fx + 1, Y - fy + 1, fx, fy)
         rest = cells.max(axis=(2, 3))
         supported = cells >= rest[..., None, None] - SUPPORT_TOL_M
-        stands = ((supported.mean(axis=(2, 3)) >= SUPPORT_FRACTION) & supported[:, :, fx // 2, fy // 2]
-                  & (rest + height_m <= self.layout.container_size_m[2]))
+        cx, cy = fx // 2, fy // 2
+        quadrants = [supported[:, :, xs, ys].any(axis=(2, 3)) for xs in (slice(0, cx), slice(cx + 1, fx))
+                     for ys in (slice(0, cy), slice(cy + 1, fy))]
+        stands = ((supported.mean(axis=(2, 3)) >= SUPPORT_FRACTION) & supported[:, :, cx, cy]
+                  & np.logical_and.reduce(quadrants) & (rest + height_m <= self.layout.container_size_m[2]))
         if not stands.any():
             return None
         z = float(rest[stands].min())
@@ -281,6 +287,20 @@ def _execute(cell, plan: PickPlacePlan, target_body: int) -> tuple[list, bool]:
     return collisions, held_target
 
 
+def _let_resting_boxes_sleep(cell) -> None:
+    """Let Bullet deactivate the boxes of ``cell`` while they and everything near them rest.
+
+    A resting pile's contacts cost most of a physics step (about 0.7 of 0.75 ms with 20 boxes). Bullet puts
+    an island of bodies to sleep after it has rested for two seconds and wakes it as soon as a moving body
+    (the arm, the held box) comes near one of them, so nothing that the arm touches, or that a lifted
+    box leaves unsupported, is frozen.
+    """
+    import pybullet as p
+
+    for body in cell.scene.box_bodies:
+        p.changeDynamics(body, -1, activationState=p.ACTIVATION_STATE_ENABLE_SLEEPING, physicsClientId=cell.client)
+
+
 def run_sim(picks: int, seed: int) -> dict:
     """Plan and execute ``picks`` pick-and-places in simulated scenes; the summary and failure counts."""
     from tapnet_sim.cell import Cell
@@ -299,6 +319,7 @@ def run_sim(picks: int, seed: int) -> dict:
         scenes += 1
         with Cell(config, prefer_egl=False) as cell:
             cell.scene.add_boxes_stacked(generate_sizes("rand", SCENE_BOXES, rng), rng)
+            _let_resting_boxes_sleep(cell)
             skipped: set = set()
             while attempts < picks:
                 task = _pick_task(rng, planner, cell, container_map, skipped)

@@ -4,7 +4,7 @@ Geometry: the UR5e's own collision meshes from the airo-models URDF (loaded by P
 by its convex hull so coal runs GJK instead of a mesh BVH), a cylinder for the suction tool from the
 flange to the cup's tip (the TCP), as the simulated tool is, and the held box rigidly on the TCP. The tip
 touches only the grasped face, and the planner models that face where it was detected, below the size
-margin the TCP stops on (``planner.cup_side_trimmed``). The scene is oriented boxes only: table, the
+margin the TCP stops on (``plan_scene.cup_side_trimmed``). The scene is oriented boxes only: table, the
 container's floor and walls, the source boxes and those already packed.
 
 Sampling: segments are phase-synchronised, so each one is the straight joint line ``q0 + f (q1 - q0)``
@@ -13,21 +13,21 @@ box moves more than ``check_step_m`` between checks (bound: ``sum_j |dq_j| * rea
 farthest point beyond joint ``j`` from its axis, ``ARM_REACH_M`` plus the held box's diagonal). Between checks
 nothing is proven; obstacle sizes already carry the grasp's size margin.
 
-Speed: a bounding-sphere test per (moving part, obstacle) runs in numpy over all samples of a segment
-at once, first on spheres that bound a few consecutive samples, then sample by sample where those reach
-an obstacle; coal's narrow phase only runs on pairs whose spheres reach the obstacle, and skips along
-each pair by conservative advancement.
+Speed: the broad phase (``broadphase.py``, numba) bounds every part by an oriented box and runs over all
+samples of a path at once; coal's narrow phase only runs on (sample, part, obstacle) triples whose boxes
+overlap, and skips along each pair by conservative advancement.
 """
 from __future__ import annotations
 
 import bisect
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import coal
 import numpy as np
 import pinocchio as pin
 
+from .broadphase import candidates, part_poses
 from .kinematics import Ur5eKinematics
 
 ARM_REACH_M = np.array([1.1, 1.1, 0.75, 0.4, 0.3, 0.1])
@@ -99,7 +99,7 @@ class CollisionChecker:
         self._part_joint = np.array([g.parentJoint for g in geom_model.geometryObjects])
         self._joint_T_part = np.array([g.placement.homogeneous for g in geom_model.geometryObjects])
         self.names = [g.name for g in geom_model.geometryObjects]
-        self.shapes, centres, radii = [], [], []
+        self.shapes, centres, radii, halves = [], [], [], []
         for g in geom_model.geometryObjects:
             shape = g.geometry
             if isinstance(shape, coal.BVHModelBase):
@@ -109,30 +109,25 @@ class CollisionChecker:
             self.shapes.append(shape)
             centres.append(np.array(shape.aabb_center))
             radii.append(shape.aabb_radius)
+            halves.append((np.array(shape.aabb_local.max_) - np.array(shape.aabb_local.min_)) / 2.0)
         self.local_centres, self.radii = np.array(centres), np.array(radii)
+        """``(parts, 3)`` centre of each part's local bounding box; ``(parts,)`` the radius of its bounding sphere."""
+        self.local_halves = np.array(halves)
+        """``(parts, 3)`` half extents of each part's local bounding box (the broad phase's oriented box)."""
         self.fixed_parts = np.flatnonzero(self._part_joint == 0)
         """Parts on the base, which never move: the pedestal they stand on is no collision of theirs."""
         self.self_pairs = np.array([(self.names.index(a), self.names.index(b)) for a, b in _SELF_PAIRS])
         self.held_partners = np.array([self.names.index(n) for n in _HELD_PAIRS])
         self._request = coal.DistanceRequest()
+        self._robot_parts = _Parts(list(self.names), list(self.shapes), self._part_joint, self._joint_T_part,
+                                   self.local_centres, self.local_halves, self.self_pairs)
         self._prepared_cache: dict[tuple, _PreparedObstacles] = {}
 
     def world_T_parts(self, q: np.ndarray) -> np.ndarray:
-        """``(n, n_parts, 4, 4)`` world poses of the robot collision parts (last: the tool) at ``q`` (n, 6).
+        """``(n, n_parts, 4, 4)`` world poses of the robot collision parts (last: the tool) at ``q`` (n, 6)."""
+        return part_poses(np.atleast_2d(np.asarray(q, dtype=float)), self.world_T_base, self._parent_T_joint,
+                          self._part_joint, self._joint_T_part)
 
-        Batched forward kinematics in numpy over the URDF's joint placements (every UR5e joint turns
-        about its own z), one matrix product per joint for all samples at once.
-        """
-        q = np.atleast_2d(q)
-        c, s = np.cos(q), np.sin(q)
-        rot_z = np.zeros(q.shape + (4, 4))
-        rot_z[..., 0, 0], rot_z[..., 0, 1], rot_z[..., 1, 0], rot_z[..., 1, 1] = c, -s, s, c
-        rot_z[..., 2, 2] = rot_z[..., 3, 3] = 1.0
-        joint_poses = [np.broadcast_to(self.world_T_base, (len(q), 4, 4))]
-        for j in range(6):
-            joint_poses.append(joint_poses[-1] @ self._parent_T_joint[j] @ rot_z[:, j])
-        joint_poses = np.stack(joint_poses, axis=1)  # (n, 7, 4, 4): universe, then the six joints
-        return joint_poses[:, self._part_joint] @ self._joint_T_part
     def check_line(self, q_start: np.ndarray, q_end: np.ndarray, obstacles: list[Obstacle],
                    held: tuple[np.ndarray, np.ndarray] | None = None,
                    ignore_contacts_at: float | None = None, ignored: frozenset[str] = frozenset()) -> Contact | None:
@@ -164,42 +159,24 @@ class CollisionChecker:
             samples.append(waypoints[i] + f[:, None] * dq[i])
         fractions, q = np.concatenate(fractions), np.concatenate(samples)
         n = len(q)
-        poses = self.world_T_parts(q)  # (n, parts, 4, 4)
-        names, shapes, radii = list(self.names), list(self.shapes), self.radii
-        centres = (poses[:, :, :3, :3] @ self.local_centres[:, :, None])[..., 0] + poses[:, :, :3, 3]
-        pairs = self.self_pairs
-        if held is not None:
-            tcp_T_box, size_m = held
-            world_T_held = poses[:, -1] @ self.tool_T_tcp @ tcp_T_box
-            poses = np.concatenate([poses, world_T_held[:, None]], axis=1)
-            centres = np.concatenate([centres, world_T_held[:, None, :3, 3]], axis=1)
-            radii = np.append(radii, np.linalg.norm(size_m) / 2.0)
-            names.append("held box")
-            shapes.append(coal.Box(*size_m))
-            held_index = len(names) - 1
-            pairs = np.concatenate([pairs, [(held_index, j) for j in self.held_partners]])
+        parts = self._parts(held)
+        names, shapes, pairs = parts.names, parts.shapes, parts.pairs
+        poses = part_poses(q, self.world_T_base, self._parent_T_joint, parts.joint, parts.joint_T_part)
         step_m = max(float(np.max(travel / np.maximum(counts, 1))), 1e-9)  # bound on any point's motion between samples
         scene = self._prepared(obstacles)
-        boxes = scene.boxes
-        near_obstacle = _spheres_reach_boxes(centres, radii, scene)  # (n, parts, obstacles)
-        near_obstacle[:, self.fixed_parts] = False
+        allowed = np.ones((len(names), len(obstacles)), dtype=bool)
+        allowed[self.fixed_parts] = False
         if held is not None and ignored:
-            near_obstacle[:, held_index, [o for o, ob in enumerate(obstacles) if ob.name in ignored]] = False
+            allowed[-1, [o for o, ob in enumerate(obstacles) if ob.name in ignored]] = False
         if held is not None and ignore_contacts_at is not None:
-            k = 0 if ignore_contacts_at == 0 else n - 1
-            held_tf = _transform(poses[k, -1])
-            for o, (box, box_tf) in enumerate(boxes):
-                if self._distance(shapes[-1], held_tf, box, box_tf) <= 0.0:
-                    near_obstacle[:, held_index, o] = False
-        gap = np.linalg.norm(centres[:, pairs[:, 0]] - centres[:, pairs[:, 1]], axis=-1)
-        near_self = gap <= radii[pairs[:, 0]] + radii[pairs[:, 1]]  # (n, pairs)
-        # Candidate pairs: (sample, part, other) with other = obstacle index, or -1 - i for self pair i.
-        k_o, p_o, o_o = np.nonzero(near_obstacle)
-        k_s, i_s = np.nonzero(near_self)
-        ks, ps, others = (np.concatenate(v) for v in ((k_o, k_s), (p_o, pairs[i_s, 0]), (o_o, -1 - i_s)))
-        order = np.lexsort((ks, others, ps))  # by pair, then in time
-        ks, ps, others = ks[order], ps[order], others[order]
-        starts = np.flatnonzero(np.diff(ps, prepend=-1) | np.diff(others, prepend=len(boxes) + 1))
+            held_tf = _transform(poses[0 if ignore_contacts_at == 0 else n - 1, -1])
+            for o in range(len(obstacles)):
+                if self._distance(shapes[-1], held_tf, *scene.coal(o)) <= 0.0:
+                    allowed[-1, o] = False
+        # Candidate triples (sample, part, other), other an obstacle index or -1 - i for self pair i, grouped
+        # by pair and in time within a group.
+        ks, ps, others, starts = candidates(poses, parts.local_centres, parts.halves, allowed, scene.world_R,
+                                            scene.world_p, scene.half, pairs)
         stops = np.append(starts[1:], len(ks))
         # Conservative advancement along each pair's candidate samples: a pair found d metres apart cannot
         # touch for the next d / step samples (d / 2 step for two moving parts), so its narrow phase skips
@@ -212,7 +189,7 @@ class CollisionChecker:
                 k = samples[i]
                 tf = tfs.get((k, p)) or tfs.setdefault((k, p), _transform(poses[k, p]))
                 if o >= 0:
-                    d, moving = self._distance(shapes[p], tf, *boxes[o]), 1.0
+                    d, moving = self._distance(shapes[p], tf, *scene.coal(o)), 1.0
                 else:
                     b = int(pairs[-1 - o, 1])
                     tf_b = tfs.get((k, b)) or tfs.setdefault((k, b), _transform(poses[k, b]))
@@ -226,13 +203,32 @@ class CollisionChecker:
     def held_contacts(self, q: np.ndarray, obstacles: list[Obstacle],
                       held: tuple[np.ndarray, np.ndarray]) -> frozenset[str]:
         """Names of the obstacles the held box ``(tcp_T_box, size_m)`` touches with the arm at ``q`` (6,)."""
-        world_T_held = self.world_T_parts(q)[0, -1] @ self.tool_T_tcp @ held[0]
-        box, tf = coal.Box(*held[1]), _transform(world_T_held)
-        radius = np.linalg.norm(held[1]) / 2.0
+        parts = self._parts(held)
+        poses = part_poses(np.atleast_2d(np.asarray(q, dtype=float)), self.world_T_base, self._parent_T_joint,
+                           parts.joint, parts.joint_T_part)
         scene = self._prepared(obstacles)
-        near = _spheres_reach_boxes(world_T_held[None, None, :3, 3], np.array([radius]), scene)[0, 0]
-        return frozenset(ob.name for ob, n, placed in zip(obstacles, near, scene.boxes)
-                         if n and self._distance(box, tf, *placed) <= 0.0)
+        allowed = np.zeros((len(parts.names), len(obstacles)), dtype=bool)
+        allowed[-1] = True
+        _, _, near, _ = candidates(poses, parts.local_centres, parts.halves, allowed, scene.world_R, scene.world_p,
+                                   scene.half, parts.pairs[:0])
+        tf = _transform(poses[0, -1])
+        return frozenset(obstacles[o].name for o in near.tolist()
+                         if self._distance(parts.shapes[-1], tf, *scene.coal(o)) <= 0.0)
+
+    def _parts(self, held: tuple[np.ndarray, np.ndarray] | None) -> "_Parts":
+        """The robot's collision parts, and the held box ``(tcp_T_box, size_m)`` as one more on the last joint."""
+        if held is None:
+            return self._robot_parts
+        tcp_T_box, size_m = held
+        robot = self._robot_parts
+        held_index = len(robot.names)
+        joint_T_held = self._joint_T_part[-1] @ self.tool_T_tcp @ tcp_T_box
+        return _Parts(robot.names + ["held box"], robot.shapes + [coal.Box(*size_m)],
+                      np.append(robot.joint, self._part_joint[-1]),
+                      np.concatenate([robot.joint_T_part, joint_T_held[None]]),
+                      np.concatenate([robot.local_centres, np.zeros((1, 3))]),
+                      np.concatenate([robot.halves, np.asarray(size_m, dtype=float)[None] / 2.0]),
+                      np.concatenate([robot.pairs, [(held_index, j) for j in self.held_partners]]))
 
     def _prepared(self, obstacles: list[Obstacle]) -> "_PreparedObstacles":
         """The coal shapes and stacked frames of ``obstacles``, built once per list and kept for the last
@@ -258,67 +254,52 @@ def _transform(world_T: np.ndarray) -> coal.Transform3s:
     return coal.Transform3s(world_T[:3, :3], world_T[:3, 3])
 
 
+@dataclass(frozen=True)
+class _Parts:
+    """The moving collision parts of one check, as the broad phase takes them."""
+
+    names: list[str]
+    shapes: list
+    """coal shape per part."""
+    joint: np.ndarray
+    """``(parts,)`` joint each part moves with (0: the base)."""
+    joint_T_part: np.ndarray
+    """``(parts, 4, 4)`` pose of each part on its joint."""
+    local_centres: np.ndarray
+    """``(parts, 3)`` centre of each part's local bounding box."""
+    halves: np.ndarray
+    """``(parts, 3)`` its half extents."""
+    pairs: np.ndarray
+    """``(m, 2)`` the pairs of parts that can touch each other."""
+
+
 @dataclass(frozen=True, eq=False)
 class _PreparedObstacles:
-    """Obstacles as coal shapes and as stacked arrays for the batched sphere test."""
+    """Obstacles as stacked arrays for the broad phase, and as coal shapes for the narrow phase."""
 
     obstacles: list[Obstacle]
     """The list these were made from (kept, so its ids stay valid while cached)."""
-    boxes: list
-    """``(coal.Box, coal.Transform3s)`` per obstacle."""
     world_R: np.ndarray
     """``(o, 3, 3)`` obstacle rotations."""
     world_p: np.ndarray
-    """``(o, 1, 3)`` obstacle centres."""
+    """``(o, 3)`` obstacle centres."""
     half: np.ndarray
-    """``(o, 1, 3)`` half extents."""
+    """``(o, 3)`` half extents."""
+    shapes: dict = field(default_factory=dict)
+    """``(coal.Box, coal.Transform3s)`` of the obstacles the narrow phase has met, by index."""
 
     @classmethod
     def of(cls, obstacles: list[Obstacle]) -> "_PreparedObstacles":
-        empty = np.zeros((0, 1, 3))
-        return cls(obstacles, [(coal.Box(*ob.size_m), _transform(ob.world_T_box)) for ob in obstacles],
-                   np.stack([ob.world_T_box[:3, :3] for ob in obstacles]) if obstacles else np.zeros((0, 3, 3)),
-                   np.stack([ob.world_T_box[:3, 3] for ob in obstacles])[:, None, :] if obstacles else empty,
-                   np.stack([np.asarray(ob.size_m) / 2.0 for ob in obstacles])[:, None, :] if obstacles else empty)
+        if not obstacles:
+            return cls(obstacles, np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros((0, 3)))
+        poses = np.array([ob.world_T_box for ob in obstacles], dtype=float)
+        return cls(obstacles, poses[:, :3, :3].copy(), poses[:, :3, 3].copy(),
+                   np.array([ob.size_m for ob in obstacles], dtype=float) / 2.0)
 
-
-def _spheres_reach_boxes(centres: np.ndarray, radii: np.ndarray, scene: _PreparedObstacles) -> np.ndarray:
-    """Whether sphere ``(k, p)`` (centres ``(n, parts, 3)``, radii ``(parts,)``) reaches each obstacle box.
-
-    Returns ``(n, parts, obstacles)`` bool from the exact sphere-to-oriented-box distance. Two levels, both
-    batched: ``BROAD_CHUNK`` consecutive samples of a part are first bounded by one sphere about the
-    chunk's middle sample (grown by the farthest centre of the chunk from it), and only chunks whose
-    sphere reaches an obstacle are tested sample by sample, so the far obstacles cost one test a chunk.
-    """
-    n, parts = centres.shape[:2]
-    found = np.zeros((n, parts, len(scene.obstacles)), dtype=bool)
-    if not scene.obstacles:
+    def coal(self, o: int) -> tuple:
+        """Obstacle ``o`` as ``(coal.Box, coal.Transform3s)``, made on first use."""
+        found = self.shapes.get(o)
+        if found is None:
+            ob = self.obstacles[o]
+            found = self.shapes[o] = (coal.Box(*ob.size_m), _transform(ob.world_T_box))
         return found
-    starts = np.arange(0, n, BROAD_CHUNK)
-    middle = np.minimum(starts + BROAD_CHUNK // 2, n - 1)
-    chunk_of = np.arange(n) // BROAD_CHUNK
-    spread = np.linalg.norm(centres - centres[middle][chunk_of], axis=-1)  # (n, parts)
-    grown = np.maximum.reduceat(spread, starts, axis=0) + radii  # (chunks, parts)
-    c, p, o = np.nonzero(_sphere_box_gap(centres[middle][:, :, None], scene.world_p[:, 0], scene.world_R,
-                                         scene.half[:, 0]) <= grown[..., None] ** 2)
-    if not len(c):
-        return found
-    k = starts[c][:, None] + np.arange(BROAD_CHUNK)  # (hits, BROAD_CHUNK) samples of each hit chunk
-    k, p, o = k.ravel(), np.repeat(p, BROAD_CHUNK), np.repeat(o, BROAD_CHUNK)
-    keep = k < n
-    k, p, o = k[keep], p[keep], o[keep]
-    reach = _sphere_box_gap(centres[k, p], scene.world_p[o, 0], scene.world_R[o], scene.half[o, 0]) <= radii[p] ** 2
-    found[k[reach], p[reach], o[reach]] = True
-    return found
-
-
-BROAD_CHUNK = 8
-"""Samples of a motion bounded by one sphere in the first level of the broad phase."""
-
-
-def _sphere_box_gap(centre: np.ndarray, box_p: np.ndarray, box_R: np.ndarray, half: np.ndarray) -> np.ndarray:
-    """Squared distance from points ``centre`` (..., 3) to oriented boxes (centres ``box_p`` (..., 3),
-    rotations ``box_R`` (..., 3, 3), half extents ``half`` (..., 3)), broadcast together; 0 inside."""
-    local = ((centre - box_p)[..., None, :] @ box_R)[..., 0, :]
-    outside = np.maximum(np.abs(local) - half, 0.0)
-    return (outside * outside).sum(axis=-1)

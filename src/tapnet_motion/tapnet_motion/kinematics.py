@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import airo_models
+import numba
 import numpy as np
 import pinocchio as pin
 import ur_analytic_ik
@@ -98,14 +99,7 @@ class Ur5eKinematics:
         raw = ur_analytic_ik.ur5e.inverse_kinematics(np.ascontiguousarray(uik_T_tool0))
         if not raw:
             return []
-        q = np.array(raw)
-        q += TWO_PI * np.round((q_seed - q) / TWO_PI)  # nearest whole turn to the seed (NaN stays NaN)
-        lower, upper = self.lower, self.upper
-        q -= TWO_PI * (q > upper)
-        q += TWO_PI * (q < lower)
-        q = q[((q >= lower) & (q <= upper)).all(axis=1)]  # also drops non-finite rows
-        d = q - q_seed
-        return list(q[np.argsort((d * d).sum(axis=1))])
+        return list(_wrapped_nearest(np.array(raw), np.asarray(q_seed, dtype=float), self.lower, self.upper))
 
     def branch(self, q: np.ndarray) -> tuple[int, int, int]:
         """The closed-form IK branch ``(shoulder, elbow, wrist)`` that ``q`` (6,) lies on, each +-1.
@@ -163,3 +157,30 @@ class Ur5eKinematics:
             v = -J.T.dot(np.linalg.solve(J.dot(J.T) + self.config.dls_damping * np.eye(6), err))
             q = pin.integrate(self.model, q, v)
         return None
+
+
+@numba.njit(cache=True)
+def _wrapped_nearest(q: np.ndarray, q_seed: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """Solutions ``q`` (k, 6) each shifted by the whole turns nearest ``q_seed`` (6,), then into
+    ``[lower, upper]`` where a turn fits; those inside the limits (non-finite rows dropped), nearest the
+    seed first (Euclidean in joint space)."""
+    kept = np.empty_like(q)
+    cost = np.empty(q.shape[0])
+    count = 0
+    for i in range(q.shape[0]):
+        inside, d2 = True, 0.0
+        for j in range(6):
+            v = q[i, j] + TWO_PI * np.round((q_seed[j] - q[i, j]) / TWO_PI)
+            if v > upper[j]:
+                v -= TWO_PI
+            elif v < lower[j]:
+                v += TWO_PI
+            if not lower[j] <= v <= upper[j]:  # also False for NaN
+                inside = False
+            kept[count, j] = v
+            d2 += (v - q_seed[j]) ** 2
+        if inside:
+            cost[count] = d2
+            count += 1
+    order = np.argsort(cost[:count], kind="mergesort")
+    return kept[:count][order]

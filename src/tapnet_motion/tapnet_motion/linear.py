@@ -21,13 +21,22 @@ def line_waypoints(kin: Ur5eKinematics, q_start: np.ndarray, base_T_end: np.ndar
     """Joint waypoints ``[q_1 ... q_end]`` (each (6,)) whose joint lines track the TCP line.
 
     The TCP moves from ``fk(q_start)`` to ``base_T_end`` with constant orientation (both 4x4 in the
-    base frame). ``q_start`` itself is not in the list. Fails when an end or split point has no IK.
+    base frame). ``q_start`` itself is not in the list; an infinite ``tolerance_m`` gives the one joint
+    line to the end. Fails when an end or split point has no IK.
     """
     base_T_start = kin.fk(q_start)
     q_end = kin.ik(base_T_end, q_start)
-    if isinstance(q_end, IkFailure):
-        return q_end
+    if isinstance(q_end, IkFailure) or np.isinf(tolerance_m):
+        return q_end if isinstance(q_end, IkFailure) else [q_end]
     return _split(kin, q_start, q_end, base_T_start[:3, 3], base_T_end, tolerance_m, max_depth)
+
+
+def line_midpoint(kin: Ur5eKinematics, q_a: np.ndarray, q_b: np.ndarray) -> np.ndarray | IkFailure:
+    """Joints (6,) of the TCP halfway between its poses at ``q_a`` and ``q_b`` (6,) with ``q_b``'s
+    orientation: where a straight TCP move from ``q_a`` to ``q_b`` is split, IK nearest the joint midpoint."""
+    base_T_mid = kin.fk(q_b).copy()
+    base_T_mid[:3, 3] = (kin.fk(q_a)[:3, 3] + base_T_mid[:3, 3]) / 2.0
+    return kin.ik(base_T_mid, (q_a + q_b) / 2.0)
 
 
 def _split(kin, q_a, q_b, p_a, base_T_b, tolerance_m, depth):

@@ -7,9 +7,10 @@ as found), so the arm never flips its configuration between segments:
     descend    straight down to ``approach_distance_m`` above the face, then onto it      (last part slow)
     grasp      dwell while the vacuum builds
     lift       straight up by ``lift_off_m``, then on to ``approach_distance_m``           (slow)
+               (where straight up collides beside the box: up and a little away from that side)
     raise      straight up to the safe level
     transfer   joint line to the safe level above the slot: at equal heights a swing of the shoulder pan
-               and the last wrist; through a via pose higher up where that line collides
+               and the last wrist; straight up first or through a via pose higher up where it collides
     lower      straight down to ``approach_distance_m`` above the slot
     place      straight down into the slot                                                (slow)
     release    dwell while the vacuum vents
@@ -21,11 +22,13 @@ Before any collision check every key pose (pick, both safe levels, place) must h
 then the key poses alone are checked, then the motions. Over its first ``lift_off_m`` off the pile the
 held box's contacts with what it touched at the pick (supports, neighbours, walls; never a box lying
 over it) do not count; above that those count between detected sizes, without the size margins, so a
-box 2 mm from a neighbour rises past it while one leaning on a wall is not dragged up it. While it goes
-down into the slot its contacts with what it touches there do not count. The tool is a cylinder to its
+box 2 mm from a neighbour rises past it while one leaning on a wall is not dragged up it (it is lifted
+away from the wall). While it goes down the last ``approach_distance_m`` into the slot its contacts with
+what it touches there do not count. The tool is a cylinder to its
 tip; at the grasp and the release the tip meets the grasped face where it was detected, half the size
-margin below the TCP, so nothing else may touch it. Straight TCP lines are joint lines, split where they
-stray from the line (``linear.py``). Poses are 4x4 in the world frame (``cell.py``), joints ``(6,)``
+margin below the TCP, so nothing else may touch it. Straight TCP lines near contact are joint lines
+split where they stray from the line (``linear.py``); the others are one joint line, split only where
+it collides, so a lowering between open space has one stop and one along a wall a few. Poses are 4x4 in the world frame (``cell.py``), joints ``(6,)``
 radians, times seconds from the start of the plan.
 """
 from __future__ import annotations
@@ -38,7 +41,8 @@ from .cell import CellLayout
 from .collision import CollisionChecker, CollisionConfig, Obstacle
 from .grasp import Grasp, GraspConfig, GraspFailure, place_tool_pose, placed_box_poses, plan_grasp
 from .kinematics import IkFailure, KinematicsConfig, Ur5eKinematics
-from .linear import line_waypoints
+from .linear import line_midpoint, line_waypoints
+from .plan_scene import PlanScene, away_from, bottom_z, cup_side_trimmed
 from .trajectory import SampledTrajectory, Segment, SegmentPlanner, TrajectoryConfig, sample
 
 
@@ -63,9 +67,12 @@ class PlannerConfig:
     """Straight-up retreat after release, metres."""
     line_tolerance_m: float = 0.002
     """Allowed TCP deviation from the straight lines near contact (descend, lift, place), metres."""
-    free_line_tolerance_m: float = 0.03
-    """Allowed TCP deviation from the straight lines away from contact (raise, lower, retreat) on the
-    first try, metres; where such a line collides it is retried within ``line_tolerance_m``."""
+    lift_escapes_m: tuple[float, ...] = (0.002, 0.005, 0.01, 0.02, 0.04)
+    """Where the straight lift collides, lift-offs that also move this far away from what the box
+    touched beside it at the pick are tried, metres."""
+    line_splits: int = 4
+    """Most halvings of a straight line away from contact (raise, lower, retreat) where its joint line
+    collides: up to 16 pieces, within about 1/256 of the single joint line's deviation from the TCP line."""
     grasp_dwell_s: float = 0.15
     """Wait at contact for the vacuum to seal, seconds."""
     release_dwell_s: float = 0.15
@@ -80,7 +87,7 @@ class PlannerConfig:
     """Tool geometry and check resolution."""
     ik_branches: int = 4
     """Elbow-up IK branches (shoulder and wrist) tried per tool turn, nearest the start first."""
-    via_heights_m: tuple[float, ...] = (0.05, 0.2)
+    via_heights_m: tuple[float, ...] = (0.05, 0.1, 0.2)
     """A free move that collides is retried through a via pose this much above its higher end, metres."""
     via_radius_m: float = 0.5
     """Distance of that via pose's TCP from the base axis, metres: out where the arm is stretched comfortably."""
@@ -139,6 +146,10 @@ class PlanFailure:
     candidate failed at a key pose itself (no IK, or the arm colliding there) or in lifting the box
     straight up out of the pile (another box lies over it: a movement block, paper sec. 3.1). The caller
     should ask for another pick rather than retry this one."""
+    movement_block: bool = False
+    """The held box rising straight up met a box lying over the target. The held box's path up is the
+    same for every grasp candidate (fixed on the TCP, whose line it is), so one candidate that meets the
+    block proves the pick infeasible, whatever the others met first."""
 
 
 class MotionPlanner:
@@ -175,7 +186,7 @@ class MotionPlanner:
             return PlanFailure(f"no grasp: {grasp.reason}", infeasible=True)
         margin = self.config.grasp.size_margin_m
         others = [b for b in boxes if b.id != box_id]
-        scene = _Scene(self._static + [Obstacle(f"box {b.id}", b.world_T_box, np.asarray(b.size_m) + margin)
+        scene = PlanScene(self._static + [Obstacle(f"box {b.id}", b.world_T_box, np.asarray(b.size_m) + margin)
                                        for b in others],
                        self._static + [Obstacle(f"box {b.id}", b.world_T_box, np.asarray(b.size_m)) for b in others],
                        Obstacle(f"box {box_id}", target.world_T_box, grasp.size_m),
@@ -198,12 +209,14 @@ class MotionPlanner:
                     return result
                 failures.append(result)
         infeasible = all(f.infeasible for f in failures)
-        failures = failures or ik_failures
+        blocks = [f for f in failures if f.movement_block]
+        failures = blocks + [f for f in failures if not f.movement_block] or ik_failures
         if not failures:
             reason = self.kin.ik(self.base_T_world @ grasp.world_T_tool, q_start).reason
             return PlanFailure(f"no IK for the pick pose: {reason}", infeasible=True)
         others_failed = f"; {len(failures) - 1} other grasp candidates failed too" if len(failures) > 1 else ""
-        return PlanFailure(failures[0].reason + others_failed, infeasible=infeasible)
+        return PlanFailure(failures[0].reason + others_failed, infeasible=infeasible or bool(blocks),
+                           movement_block=bool(blocks))
 
     def _pick_branches(self, base_T_pick: np.ndarray, q_start: np.ndarray) -> list[np.ndarray]:
         """Elbow-up IK solutions at the pick, one a branch, nearest the start first, at most ``ik_branches``."""
@@ -215,17 +228,17 @@ class MotionPlanner:
                 out.append(q)
         return out[:self.config.ik_branches]
 
-    def _key_poses(self, grasp: Grasp, scene: "_Scene", min_corner_m, extent_m) -> "_KeyPoses":
+    def _key_poses(self, grasp: Grasp, scene: "PlanScene", min_corner_m, extent_m) -> "_KeyPoses":
         """The pick, the two half-turn places, and the TCP heights of the safe levels above them."""
         world_T_pick = grasp.world_T_tool
         clearance = self.config.transfer_clearance_m
-        below_tcp = world_T_pick[2, 3] - _bottom_z(scene.target.world_T_box, grasp.size_m)  # held box under TCP
+        below_tcp = world_T_pick[2, 3] - bottom_z(scene.target.world_T_box, grasp.size_m)  # held box under TCP
         pick_z = scene.top_z_beside(self.config.lift_margin_m) + self.config.lift_clearance_m + below_tcp
         places = []
         for world_T_box_placed in placed_box_poses(grasp, self.layout.world_T_container, min_corner_m, extent_m,
                                                    self.config.grasp):
             world_T_place = place_tool_pose(grasp, world_T_box_placed)
-            below = world_T_place[2, 3] - _bottom_z(world_T_box_placed, grasp.size_m)
+            below = world_T_place[2, 3] - bottom_z(world_T_box_placed, grasp.size_m)
             rim = max(scene.clear_z_near(world_T_place[:2, 3], 0.0), self.layout.container_top_z)
             place_zs = (rim + clearance + below, rim + RIM_CLEARANCE_M + below)
             places.append((world_T_box_placed, world_T_place, place_zs))
@@ -263,7 +276,7 @@ class MotionPlanner:
                 best = (cost, _Candidate(q_pick, q_pick_top, q_place_top, q_place, world_T_place, world_T_box_placed))
         return best[1] if best is not None else failure
 
-    def _plan_candidate(self, grasp: Grasp, c: "_Candidate", scene: "_Scene", q_start: np.ndarray,
+    def _plan_candidate(self, grasp: Grasp, c: "_Candidate", scene: "PlanScene", q_start: np.ndarray,
                         arm_blocked: dict) -> PickPlacePlan | PlanFailure:
         """The chain for one grasp on one IK branch, checked cheapest first: the key poses alone, then
         the motions in execution order.
@@ -296,32 +309,85 @@ class MotionPlanner:
         world_T_pick_top = self._world_fk(c.q_pick_top)
         world_T_place_top = self._world_fk(c.q_place_top)
         chain: list[_Motion] = []
-        lift_off = [("lift", _raised(world_T_pick, min(self.config.lift_off_m, approach)), True, True)]
-        rise = [("lift", _raised(world_T_pick, approach), True, True), ("raise", world_T_pick_top, True, False)]
         failure = (self._free_move(chain, "approach", q_start, c.q_pick_top, scene, False)
                    or self._add_lines(chain, scene, [("descend", _raised(world_T_pick, approach), False, False),
                                                      ("descend", world_T_pick, False, True)])
-                   or _movement_blocked(self._add_lines(chain, scene, lift_off, grasp, ignored=picked_from)
-                                        or self._add_lines(chain, scene, rise, grasp, graze=picked_from), over)
+                   or self._lift(chain, scene, grasp, world_T_pick_top, picked_from, over)
                    or self._free_move(chain, "transfer", chain[-1].q_end, c.q_place_top, scene, True, grasp)
-                   or self._add_lines(chain, scene, [("lower", _raised(world_T_place, approach), True, False),
-                                                     ("place", world_T_place, True, True)], grasp,
-                                      ignored=placed_on, strict=True)
+                   or self._add_lines(chain, scene, [("lower", _raised(world_T_place, approach), True, False)], grasp)
+                   or self._add_lines(chain, scene, [("place", world_T_place, True, True)], grasp, ignored=placed_on)
                    or self._add_lines(chain, scene, [("retreat", world_T_place_top, False, False)], placed=placed))
         if failure is not None:
             return failure
         segments = self._timed_chain(chain, q_start)
         return PickPlacePlan(tuple(segments), world_T_pick, world_T_place, c.world_T_box_placed, grasp)
 
+    def _lift(self, chain: list, scene: "PlanScene", grasp: Grasp, world_T_pick_top: np.ndarray,
+              picked_from: frozenset[str], over: frozenset[str]) -> PlanFailure | None:
+        """Append the lift off the pile and the rise to the safe level above the pick.
+
+        First straight up: ``lift_off_m`` (contacts with ``picked_from`` not counting), on to
+        ``approach_distance_m`` and the safe level (contacts with ``picked_from`` counting between detected
+        sizes). Where that collides and the box touched something beside it at the pick (a wall or a
+        neighbour it leans on), the lift-off also moves ``lift_escapes_m`` horizontally away from those
+        sides (the contacts at the pick behind the move and below the box do not count, those ahead of it
+        count between detected sizes), and the box rises straight
+        up from there to the safe level moved as far. The failure reported is the straight lift's: a box lying over the target there makes it
+        a movement block (infeasible).
+        """
+        lift_off = min(self.config.lift_off_m, self.config.approach_distance_m)
+        trial = list(chain)
+        straight = _movement_blocked(self._lift_lines(trial, scene, grasp, np.zeros(3), lift_off, world_T_pick_top,
+                                                      picked_from, picked_from, frozenset()), over)
+        if straight is None:
+            chain[:] = trial
+            return None
+        sides = {ob.name: away_from(ob, scene.target.world_T_box[:3, 3])
+                 for ob in scene.obstacles if ob.name in picked_from}
+        side_pushes = [v for v in sides.values() if np.linalg.norm(v[:2]) > abs(v[2])]
+        if not side_pushes:
+            return straight
+        away = np.sum([v / np.linalg.norm(v) for v in side_pushes], axis=0) * [1.0, 1.0, 0.0]
+        if np.linalg.norm(away) < 1e-6:
+            return straight
+        away /= np.linalg.norm(away)
+        behind = frozenset(name for name, v in sides.items()
+                           if name in picked_from and v @ away >= -0.25 * np.linalg.norm(v))
+        for escape in self.config.lift_escapes_m:
+            trial = list(chain)
+            if self._lift_lines(trial, scene, grasp, escape * away, lift_off, world_T_pick_top, behind,
+                                picked_from, picked_from - behind) is None:
+                chain[:] = trial
+                return None
+        return straight
+
+    def _lift_lines(self, chain: list, scene: "PlanScene", grasp: Grasp, shift: np.ndarray, lift_off: float,
+                    world_T_pick_top: np.ndarray, ignored: frozenset[str], graze: frozenset[str],
+                    graze_off: frozenset[str]) -> PlanFailure | None:
+        """The lift-off to ``lift_off`` above the pick moved by ``shift`` (3,), up to ``approach_distance_m``
+        there, then the raise to ``world_T_pick_top`` moved by ``shift``; appended to ``chain`` when free.
+        Along the lift-off the contacts with ``ignored`` do not count and those with ``graze_off`` count
+        between detected sizes; above it those with ``graze`` count between detected sizes."""
+        world_T_off = _raised(grasp.world_T_tool, lift_off)
+        world_T_off[:3, 3] += shift
+        world_T_up = _raised(world_T_off, self.config.approach_distance_m - lift_off)
+        world_T_top = world_T_pick_top.copy()
+        world_T_top[:3, 3] += shift
+        return (self._add_lines(chain, scene, [("lift", world_T_off, True, True)], grasp, ignored=ignored,
+                                graze=graze_off)
+                or self._add_lines(chain, scene, [("lift", world_T_up, True, True),
+                                                  ("raise", world_T_top, True, False)], grasp, graze=graze))
+
     def _world_fk(self, q: np.ndarray) -> np.ndarray:
         """World pose (4x4) of the TCP at ``q`` (6,)."""
         return np.asarray(self.layout.world_T_base, dtype=float) @ self.kin.fk(q)
 
-    def _free_move(self, chain: list, name: str, q_a: np.ndarray, q_b: np.ndarray, scene: "_Scene",
+    def _free_move(self, chain: list, name: str, q_a: np.ndarray, q_b: np.ndarray, scene: "PlanScene",
                    holding: bool, grasp: Grasp | None = None) -> PlanFailure | None:
-        """Append a joint line ``q_a -> q_b`` away from contact; where it collides, swing through a via pose
-        instead: the start's TCP pose turned about the base axis halfway to the goal's bearing, at
-        ``via_radius_m`` from the axis and ``via_heights_m`` above the higher end (first one that is free)."""
+        """Append a joint line ``q_a -> q_b`` away from contact; where it collides, go through via poses
+        instead, for each of ``via_heights_m`` in turn: straight up from the start by that height, then on;
+        through the start's TCP pose turned about the base axis halfway to the goal's bearing, at
+        ``via_radius_m`` from the axis and that height above the higher end; through both (first one free)."""
         failure = self._check(chain, [_Motion(name, q_a, q_b, holding, False)], scene, grasp)
         if failure is None:
             return None
@@ -329,6 +395,9 @@ class MotionPlanner:
         bearing_a, bearing_b = (np.arctan2(T[1, 3], T[0, 3]) for T in (base_T_a, base_T_b))
         turn = (bearing_b - bearing_a + np.pi) % (2 * np.pi) - np.pi
         for dz in self.config.via_heights_m:
+            q_up = self.kin.ik(_raised(base_T_a, dz), q_a)
+            ups = [] if isinstance(q_up, IkFailure) else [q_up]
+            vias = [ups]
             for half_turn in (turn / 2, turn / 2 - np.sign(turn) * np.pi):
                 c, s = np.cos(half_turn), np.sin(half_turn)
                 base_T_via = np.eye(4)
@@ -339,79 +408,101 @@ class MotionPlanner:
                 seed = q_a.copy()
                 seed[0] += half_turn
                 q_via = self.kin.ik(base_T_via, seed)
-                if isinstance(q_via, IkFailure):
+                if not isinstance(q_via, IkFailure):
+                    vias += [[q_via], ups + [q_via]] if ups else [[q_via]]
+            for points in vias:
+                if not points:
                     continue
-                via = list(chain)
-                if self._check(via, [_Motion(name, q_a, q_via, holding, False),
-                                     _Motion(name, q_via, q_b, holding, False)], scene, grasp) is None:
-                    chain[:] = via
+                path = [q_a] + points + [q_b]
+                trial = list(chain)
+                if self._check(trial, [_Motion(name, q0, q1, holding, False) for q0, q1 in zip(path, path[1:])],
+                               scene, grasp) is None:
+                    chain[:] = trial
                     return None
         return failure
 
-    def _check(self, chain: list, motions: "list[_Motion]", scene: "_Scene", grasp: Grasp | None,
+    def _check(self, chain: list, motions: "list[_Motion]", scene: "PlanScene", grasp: Grasp | None,
                placed: Obstacle | None = None, ignored: frozenset[str] = frozenset(),
                pose: bool = False, graze: frozenset[str] = frozenset()) -> PlanFailure | None:
         """Collision-check consecutive ``motions`` (one polyline, one batch) and append them to ``chain``
-        when free.
+        when free; ``_first_contact`` says what counts. ``pose`` checks the first motion's end
+        configuration alone and appends nothing."""
+        motions = [m for m in motions if pose or not np.array_equal(m.q_start, m.q_end)]
+        found = self._first_contact(motions, scene, grasp, placed, ignored, pose, graze)
+        if found is not None:
+            return found[1]
+        if not pose:
+            chain.extend(motions)
+        return None
+
+    def _first_contact(self, motions: "list[_Motion]", scene: "PlanScene", grasp: Grasp | None,
+                       placed: Obstacle | None = None, ignored: frozenset[str] = frozenset(),
+                       pose: bool = False, graze: frozenset[str] = frozenset()) -> "tuple[int, PlanFailure] | None":
+        """The first collision along consecutive ``motions``: the index of the motion it lies in and the
+        failure, or None when they are free.
 
         Before the grasp the target box is an obstacle like any other; while held it moves with the
         tool, and its contacts with the obstacles in ``ignored`` (those it lies on or against where a
         lift-off starts or a vertical place ends) do not count, and with those in ``graze`` (those it
         touched at the pick, above the lift-off) only the detected sizes count, the held box's too: the
         size margins alone would make it touch a neighbour until it rises past it, a real contact is the
-        box dragged along a wall. After release the box is an obstacle at its placed pose. ``pose`` checks
-        the first motion's end configuration alone and appends nothing.
+        box dragged along a wall. After release the box is an obstacle at its placed pose.
         """
-        motions = [m for m in motions if pose or not np.array_equal(m.q_start, m.q_end)]
-        if motions:
-            held = (grasp.tool_T_box, grasp.size_m) if motions[0].holding else None
-            obstacles = scene.obstacles if held else scene.obstacles + [placed or scene.under_cup]
-            path = [motions[0].q_end] * 2 if pose else [motions[0].q_start] + [m.q_end for m in motions]
-            contact = self.checker.check_path(np.array(path), obstacles, held, ignored=ignored | graze)
-            if contact is None and held and graze:
-                grazed = [ob for ob in scene.detected if ob.name in graze]
-                detected_held = (grasp.tool_T_box, grasp.size_m - self.config.grasp.size_margin_m)
-                contact = self.checker.check_path(np.array(path), grazed, detected_held)
-            if contact is not None:
-                name = motions[min(int(contact.fraction * len(motions)), len(motions) - 1)].name
-                where = "at the pose" if pose else f"at {contact.fraction:.2f} of a motion"
-                parts = f"{contact.parts[0]} with {contact.parts[1]}"
-                return PlanFailure(f"collision of {parts} {where} ({name})")
-        if not pose:
-            chain.extend(motions)
-        return None
+        if not motions:
+            return None
+        held = (grasp.tool_T_box, grasp.size_m) if motions[0].holding else None
+        obstacles = scene.obstacles if held else scene.obstacles + [placed or scene.under_cup]
+        path = [motions[0].q_end] * 2 if pose else [motions[0].q_start] + [m.q_end for m in motions]
+        contact = self.checker.check_path(np.array(path), obstacles, held, ignored=ignored | graze)
+        if contact is None and held and graze:
+            grazed = [ob for ob in scene.detected if ob.name in graze]
+            detected_held = (grasp.tool_T_box, grasp.size_m - self.config.grasp.size_margin_m)
+            contact = self.checker.check_path(np.array(path), grazed, detected_held)
+        if contact is None:
+            return None
+        index = min(int(contact.fraction * len(motions)), len(motions) - 1)
+        where = "at the pose" if pose else f"at {contact.fraction:.2f} of a motion"
+        parts = f"{contact.parts[0]} with {contact.parts[1]}"
+        return index, PlanFailure(f"collision of {parts} {where} ({motions[index].name})")
 
-    def _add_lines(self, chain: list, scene: "_Scene", lines: list, grasp: Grasp | None = None,
+    def _add_lines(self, chain: list, scene: "PlanScene", lines: list, grasp: Grasp | None = None,
                    placed: Obstacle | None = None, ignored: frozenset[str] = frozenset(),
-                   strict: bool = False, graze: frozenset[str] = frozenset()) -> PlanFailure | None:
+                   graze: frozenset[str] = frozenset()) -> PlanFailure | None:
         """Append straight TCP lines ``(name, world_T_goal, holding, slow)`` to ``chain``, checked together.
 
-        Lines away from contact first follow the TCP line within ``free_line_tolerance_m`` (few pieces,
-        few stops); where that collides, all follow it within ``line_tolerance_m``. ``strict`` skips the
-        first try, for lines between close walls (lowering into the container), where it rarely holds. A
-        line whose goal the TCP already holds (a zero-length lift or lower) is left out. ``placed``,
-        ``ignored`` and ``graze`` are ``_check``'s.
+        Lines near contact (``slow``) follow the TCP line within ``line_tolerance_m`` (``linear.py``). The
+        others start as one joint line each, one stop, the check covering the arc it sweeps; where a piece
+        collides it is split at the TCP line's midpoint, at most ``line_splits`` times over, which brings
+        it 4 times closer to the line each time: pieces only where a wall is near. A line whose goal the
+        TCP already holds (a zero-length lift or lower) is left out. ``placed``, ``ignored`` and ``graze``
+        are ``_check``'s.
         """
-        failure = None
-        tolerances = (self.config.line_tolerance_m,) if strict else (self.config.free_line_tolerance_m,
-                                                                      self.config.line_tolerance_m)
-        for free_tolerance in dict.fromkeys(tolerances):
-            motions, q = [], chain[-1].q_end
-            for name, world_T_goal, holding, slow in lines:
-                base_T_goal = self.base_T_world @ world_T_goal
-                if np.linalg.norm(self.kin.fk(q)[:3, 3] - base_T_goal[:3, 3]) < 1e-6:
-                    continue
-                tolerance = self.config.line_tolerance_m if slow else free_tolerance
-                waypoints = line_waypoints(self.kin, q, base_T_goal, tolerance)
-                if isinstance(waypoints, IkFailure):
-                    return PlanFailure(f"no IK for {name} line: {waypoints.reason}")
-                for q_next in waypoints:
-                    motions.append(_Motion(name, q, q_next, holding, slow))
-                    q = q_next
-            failure = self._check(chain, motions, scene, grasp, placed, ignored, graze=graze)
-            if failure is None:
+        motions, depths, q = [], [], chain[-1].q_end
+        for name, world_T_goal, holding, slow in lines:
+            base_T_goal = self.base_T_world @ world_T_goal
+            if np.linalg.norm(self.kin.fk(q)[:3, 3] - base_T_goal[:3, 3]) < 1e-6:
+                continue
+            waypoints = line_waypoints(self.kin, q, base_T_goal, self.config.line_tolerance_m if slow else np.inf)
+            if isinstance(waypoints, IkFailure):
+                return PlanFailure(f"no IK for {name} line: {waypoints.reason}")
+            for q_next in waypoints:
+                motions.append(_Motion(name, q, q_next, holding, slow))
+                depths.append(None if slow else 0)
+                q = q_next
+        while True:
+            found = self._first_contact(motions, scene, grasp, placed, ignored, graze=graze)
+            if found is None:
+                chain.extend(motions)
                 return None
-        return failure
+            i, failure = found
+            if depths[i] is None or depths[i] >= self.config.line_splits:
+                return failure
+            m = motions[i]
+            q_mid = line_midpoint(self.kin, m.q_start, m.q_end)
+            if isinstance(q_mid, IkFailure):
+                return failure
+            motions[i:i + 1] = [replace(m, q_end=q_mid), replace(m, q_start=q_mid)]
+            depths[i:i + 1] = [depths[i] + 1] * 2
 
     def _timed_chain(self, chain: list, q_start: np.ndarray) -> list[Segment]:
         """Ruckig segments along the checked motions, with the two vacuum dwells inserted."""
@@ -474,73 +565,19 @@ class _Candidate:
     world_T_box_placed: np.ndarray
 
 
-@dataclass
-class _Scene:
-    """What one plan is checked against, and how high a held box must pass over it."""
-
-    obstacles: list[Obstacle]
-    """The cell and the other boxes (with the size margin)."""
-    detected: list[Obstacle]
-    """The same, the boxes at their detected sizes (without the margin)."""
-    target: Obstacle
-    """The box to pick, where it lies."""
-    under_cup: Obstacle
-    """The target as an obstacle of the arm before the grasp: its grasped face where it was detected
-    (``cup_side_trimmed``), so the cup's tip rests on it at the grasp without touching."""
-    reach_m: float
-    """Horizontal distance from the TCP within which an obstacle counts as under the held box, metres."""
-    tops: np.ndarray = field(init=False, repr=False)
-    """``(o + 1,)`` highest point of each obstacle, then of the target, world z."""
-    footprints: np.ndarray = field(init=False, repr=False)
-    """``(o + 1, 2, 2)`` minimum and maximum corner of each one's world-axis bounding box, horizontally."""
-
-    def __post_init__(self):
-        every = self.obstacles + [self.target]
-        self.tops = np.array([_top_z(ob.world_T_box, ob.size_m) for ob in every])
-        self.footprints = np.array([_footprint(ob) for ob in every])
-
-    def top_z_beside(self, margin_m: float) -> float:
-        """Highest top of the obstacles whose footprint comes within ``margin_m`` of the target's (the
-        target's own included), world z: what the target must rise above before it can move sideways."""
-        lo, hi = self.footprints[-1]
-        beside = np.all(self.footprints[:, 0] < hi + margin_m, axis=1) & np.all(self.footprints[:, 1] > lo - margin_m,
-                                                                                axis=1)
-        return float(self.tops[beside].max())
-
-    def over_target(self) -> frozenset[str]:
-        """Names of the obstacles lying over the target: their lowest point above its centre, world z."""
-        centre_z = self.target.world_T_box[2, 3]
-        return frozenset(ob.name for ob in self.obstacles if _bottom_z(ob.world_T_box, ob.size_m) > centre_z)
-
-    def clear_z_near(self, xy: np.ndarray, extra_m: float) -> float:
-        """Highest top of the obstacles (target included) whose footprint comes within ``reach_m`` of
-        ``xy`` (2,), plus ``extra_m``: where a held box or the tool passes over them, world z."""
-        gap = np.maximum(np.maximum(self.footprints[:, 0] - xy, xy - self.footprints[:, 1]), 0.0)
-        near = np.linalg.norm(gap, axis=1) < self.reach_m
-        return float(self.tops[near].max()) + extra_m if near.any() else -np.inf
-
-
 def _movement_blocked(failure: PlanFailure | None, over: frozenset[str]) -> PlanFailure | None:
     """A failure of the straight lift out of the pile, marked infeasible where the held box met a box of
     ``over``, one lying over the target (a movement block), which no other path avoids."""
-    if failure is not None and failure.reason.startswith("collision of held box with "):
-        hit = failure.reason.removeprefix("collision of held box with ").split(" at ")[0]
-        if hit in over:
-            return replace(failure, infeasible=True)
+    if _held_box_hit(failure) in over:
+        return replace(failure, infeasible=True, movement_block=True)
     return failure
 
 
-def cup_side_trimmed(name: str, world_T_box: np.ndarray, grasp: Grasp, config: GraspConfig) -> Obstacle:
-    """The box that ``grasp`` holds, at ``world_T_box`` (4x4), as an obstacle of the tool: enlarged by the size
-    margin as every obstacle is, but for its grasped face, which stays where it was detected, half the
-    margin below the TCP. The cup's tip meets it there at the grasp and at release without a contact, and
-    any other part of it counts."""
-    a, trim = grasp.state // 2, config.size_margin_m / 2.0
-    size_m = np.array(grasp.size_m, dtype=float)
-    size_m[a] -= trim
-    box_T_trimmed = np.eye(4)
-    box_T_trimmed[a, 3] = -grasp.side * trim / 2.0
-    return Obstacle(name, world_T_box @ box_T_trimmed, size_m)
+def _held_box_hit(failure: PlanFailure | None) -> str | None:
+    """The obstacle a failure's held box collided with, or None where it was another part or no failure."""
+    if failure is None or not failure.reason.startswith("collision of held box with "):
+        return None
+    return failure.reason.removeprefix("collision of held box with ").split(" at ")[0]
 
 
 def _first_ik(ik, world_T: np.ndarray, heights: tuple[float, ...], seed: np.ndarray):
@@ -552,12 +589,6 @@ def _first_ik(ik, world_T: np.ndarray, heights: tuple[float, ...], seed: np.ndar
         if not isinstance(result, IkFailure):
             return result
     return result
-
-
-def _footprint(ob: Obstacle) -> tuple[np.ndarray, np.ndarray]:
-    """Minimum and maximum corner (2,) each of an obstacle's world-axis bounding box, horizontally."""
-    half = (np.abs(ob.world_T_box[:3, :3]) @ (np.asarray(ob.size_m) / 2.0))[:2]
-    return ob.world_T_box[:2, 3] - half, ob.world_T_box[:2, 3] + half
 
 
 def _turned(grasp: Grasp, yaw: float) -> Grasp:
@@ -575,22 +606,3 @@ def _raised(world_T: np.ndarray, dz: float) -> np.ndarray:
     out = world_T.copy()
     out[2, 3] += dz
     return out
-
-
-def _corners_z(world_T_box: np.ndarray, size_m) -> np.ndarray:
-    """World heights of a box's 8 corners, ``(8,)``."""
-    return world_T_box[2, 3] + world_T_box[2, :3] @ (_CORNER_SIGNS * (np.asarray(size_m)[:, None] / 2.0))
-
-
-_CORNER_SIGNS = np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1)
-"""``(3, 8)`` the corners of a box centred at the origin, in half extents."""
-
-
-def _top_z(world_T_box: np.ndarray, size_m) -> float:
-    """Highest point of a box in the world, metres."""
-    return float(_corners_z(world_T_box, size_m).max())
-
-
-def _bottom_z(world_T_box: np.ndarray, size_m) -> float:
-    """Lowest point of a box in the world, metres."""
-    return float(_corners_z(world_T_box, size_m).min())
