@@ -10,7 +10,7 @@ INTERFACES := $(wildcard msg/CMakeLists.txt msg/package.xml msg/*/*.msg msg/*/*.
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export PYTHONHASHSEED := 0
 
-.PHONY: setup test demo demo-rgbd bench-demo cell-bench soak speed-bench clean
+.PHONY: setup test demo demo-truth bench-demo cell-bench soak speed-bench clean
 
 setup: $(STAMP)
 
@@ -33,12 +33,12 @@ test: setup
 demo: setup
 	rm -rf out/demo
 	$(VENV)/bin/tapnet-cell --episodes 1 --seed 0 --boxes 20 --target multi-last --policy tapnet++ \
-	  --perception truth --motion teleport --out out/demo
+	  --perception rgbd --motion teleport --out out/demo
 
-demo-rgbd: setup
-	rm -rf out/demo-rgbd
+demo-truth: setup
+	rm -rf out/demo-truth
 	$(VENV)/bin/tapnet-cell --episodes 1 --seed 0 --boxes 20 --target multi-last --policy tapnet++ \
-	  --perception rgbd --motion teleport --out out/demo-rgbd
+	  --perception truth --motion teleport --out out/demo-truth
 
 bench-demo: setup
 	$(VENV)/bin/tapnet-bench --generate rand --count 20 --boxes 20 --seed 0 --target single \
