@@ -4,8 +4,9 @@
 finds no feasible placement in a multi setting, and stops when the source is empty or nothing more fits.
 
 A failed plan or execution is reported and the policy is asked for another box (``exclude_box_ids``); a
-policy that is down or restarting is waited for. With ``measure_held`` (teleport motion), a chosen box with
-an uncertain extent is first shown held to the sim's measuring camera (``sim/present_held_box``), measured
+policy that is down or restarting is waited for. With ``measure_held``, a chosen box with an uncertain
+extent is first shown held to the sim's measuring camera (``sim/present_held_box``, a shortcut for the
+executor lifting it there between pick and place), measured
 (``tapnet_perception.held_box``) and planned again with its measured size (``only_box_id``); when the
 policy packs nothing, a box that only its uncertain extent makes too large is picked and measured
 (``tapnet_policy.held_measure``). Each finished episode prints one ``CELL_EVENT {json}`` line
