@@ -133,6 +133,13 @@ def test_make_policy__plain_tapnet_pp_finds_the_shipped_rand_model(target):
     assert policy.scorer.meta["setting"] == {"source": "rand", "target": target, "boxes": 20}
 
 
+def test_make_policy__search_budget_with_the_shipped_model():
+    policy = make_policy("tapnet++-search@2", target="multi-last", source="rand")
+    assert policy.k == 2 and policy.scorer.meta["setting"]["target"] == "multi-last"
+    with pytest.raises(ValueError, match="only tapnet\\+\\+-search takes a budget"):
+        make_policy("tapnet++@2", target="multi-last", source="rand")
+
+
 def test_learned_policy__decides_on_a_restored_live_cell_state():
     """The cell's policy node restores the env from a perceived scene (no instance): the shipped model
     must still choose a valid pair there."""

@@ -264,3 +264,10 @@ def test_ros_cell__rgbd_episode_remeasures_held_boxes_and_packs_what_it_planned(
     assert episode["phase_s"].get("measure", 0.0) > 0.0
     assert episode["packed"] == episode["packed_in_truth"] == episode["total"] - episode["dropped"] >= 5
     assert 0.0 < episode["C"] <= episode["C_planned"] < episode["C"] + 0.03
+
+
+def test_tapnet_cell__refuses_an_unknown_policy_before_starting_anything(tmp_path, capsys):
+    from tapnet_policy.nodes import launch_cell
+    assert launch_cell.run(launch_cell.parse_args(["--out", str(tmp_path), "--policy", "tapnet+++"])) == 2
+    assert "--policy 'tapnet+++'" in capsys.readouterr().err
+    assert not (tmp_path / "logs").exists()

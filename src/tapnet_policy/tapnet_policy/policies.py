@@ -72,10 +72,17 @@ def make_policy(spec: str, seed: int = 0, target: Target | None = None,
     ``tapnet++``, which picks its model by them.
     """
     name, _, artifact = spec.partition(":")
+    # The search budget ends the spec: tapnet++-search:MODEL.pt@K, or tapnet++-search@K for the shipped model.
+    k = None
+    if "@" in name:
+        name, _, k = name.partition("@")
+    elif name == "tapnet++-search" and "@" in artifact:
+        artifact, _, k = artifact.rpartition("@")
+    if k is not None and name != "tapnet++-search":
+        raise ValueError(f"policy {spec!r}: only tapnet++-search takes a budget (@K)")
     if name in LEARNED:
         budget = SEARCH_BUDGET
-        if name == "tapnet++-search" and "@" in artifact:
-            artifact, _, k = artifact.rpartition("@")
+        if k is not None:
             if not k.isdigit():
                 raise ValueError(f"policy {spec!r}: search budget {k!r} is not a whole number")
             budget = int(k)

@@ -22,6 +22,8 @@ import threading
 import time
 from pathlib import Path
 
+from ..policies import make_policy
+from ..settings import Target
 from . import loopback
 from .episode import mean_of
 
@@ -151,6 +153,11 @@ def run(args) -> int:
     if (out / "bag").exists():  # the recorder never overwrites a bag; say so before starting anything
         print(f"tapnet-cell: error: {out / 'bag'} exists from an earlier run; move it away or choose "
               f"another --out", file=sys.stderr)
+        return 2
+    try:  # a bad spec or model file would only make the policy node crash and be restarted forever
+        make_policy(args.policy, args.seed, Target(args.target), args.generator)
+    except ValueError as error:  # ModelFileError is one
+        print(f"tapnet-cell: error: --policy {args.policy!r}: {error}", file=sys.stderr)
         return 2
     out.mkdir(parents=True, exist_ok=True)
     episodes = args.soak or args.episodes
