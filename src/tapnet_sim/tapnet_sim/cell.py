@@ -19,6 +19,7 @@ from tapnet_sim.robot import Robot
 from tapnet_sim.scene import Scene
 from tapnet_sim.suction import SuctionGripper
 
+
 def held_tip_pose(tip_m) -> np.ndarray:
     """(4, 4) world_T_tip of a suction tip at `tip_m` pointing straight down (z down, x along world x)."""
     pose = np.diag([1.0, -1.0, -1.0, 1.0])

@@ -9,8 +9,8 @@ boxes in the same way for every policy (the scene seed is ``seed``, ``k``), so t
 on the same scenes. ``DIR/summary.json`` holds, per policy, the mean and standard error over episodes of
 ``C``, ``N_t``, ``delta_N_t`` and the boxes packed, and how many episodes ended stuck; the table is printed
 in Markdown too. Perception defaults to the RGBD pipeline (perceived boxes, the issue's "full pipeline");
-motion to teleport, since a planned sim pick costs about a minute of wall time here (the motion
-benchmark measures execution on its own).
+motion to teleport, since a planned sim pick costs about 5 s of wall time here, some 100 s an episode
+(the motion benchmark measures execution on its own).
 """
 from __future__ import annotations
 

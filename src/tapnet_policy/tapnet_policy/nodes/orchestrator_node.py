@@ -269,9 +269,8 @@ class OrchestratorNode(Node):
                 failures += measure_failures
                 if plan is not None:
                     reply.status = Response.OK
-            elif self.measure_held and any(self.perceived(scene, plan.box_id).uncertain):
-                measured, why = self.measured_plan(scene.sequence, self.perceived(scene, plan.box_id),
-                                                   pose_to_matrix(plan.pick_pose))
+            elif self.measure_held and any((chosen := self.perceived(scene, plan.box_id)).uncertain):
+                measured, why = self.measured_plan(scene.sequence, chosen, pose_to_matrix(plan.pick_pose))
                 if measured is None:
                     failures.append(why)
                     excluded.add(plan.box_id)
