@@ -15,6 +15,8 @@ source_perception:
     image_qos: reliable      # must match the camera's: sensor or reliable
     support_z: 0.75          # table top, world z (m)
     gripper_clearance_m: 0.04
+    area_min_xy: [-0.35, -0.74]   # the source tray's inner rectangle (world x, y): detections centred
+    area_max_xy: [0.35, -0.18]    # elsewhere (the container's contents, boxes on the table) are left out
 container_perception:
   ros__parameters:
     image_qos: reliable
@@ -31,6 +33,9 @@ policy:
     metres_per_unit: 0.004
     container_size_units: [100, 100, 100]
     container_min_corner: [-0.2, 0.32, 0.76]
+    source_min_xy: [-0.35, -0.74]   # source tray, inner rectangle (world x, y)
+    source_max_xy: [0.35, -0.18]
+    source_wall_top_z: 1.0          # its walls' tops: a face below them that looks into a wall is not graspable
 motion_executor:
   ros__parameters:
     mode: plan               # plan: MotionPlanner + arm; teleport: the simulator moves the box

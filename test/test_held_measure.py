@@ -30,13 +30,15 @@ def test_picked_pose__carries_the_held_measurement_back_to_the_pick_rigidly():
     np.testing.assert_allclose(box[2, 3], 0.9, atol=1e-12)  # below the tip, as it hangs at the station
 
 
-def test_worth_measuring__only_uncertain_too_large_uncovered_boxes_highest_first():
+def test_worth_measuring__uncertain_uncovered_boxes_that_could_fit_highest_first():
     container = [0.4, 0.4, 0.4]
-    ids = [0, 1, 2, 3, 4]
-    sizes = [[0.2, 0.2, 0.45], [0.2, 0.2, 0.5], [0.2, 0.2, 0.3], [0.2, 0.2, 0.6], [0.5, 0.2, 0.2]]
-    poses = [pose([0, 0, 1.0]), pose([0.3, 0, 1.2]), pose([0, 0.3, 1.0]), pose([0.3, 0.3, 1.0]), pose([0, 0, 0.2])]
-    uncertain = [[0, 0, 1], [0, 0, 1], [0, 0, 1], [0, 0, 1], [0, 0, 0]]
+    ids = [0, 1, 2, 3, 4, 5]
+    sizes = [[0.2, 0.2, 0.45], [0.2, 0.2, 0.5], [0.2, 0.2, 0.3], [0.2, 0.2, 0.6], [0.5, 0.2, 0.2], [0.5, 0.2, 0.1]]
+    poses = [pose([0, 0, 1.0]), pose([0.3, 0, 1.2]), pose([0, 0.3, 1.0]), pose([0.3, 0.3, 1.0]), pose([0, 0, 0.2]),
+             pose([0.6, 0, 1.0])]
+    uncertain = [[0, 0, 1], [0, 0, 1], [0, 0, 1], [0, 0, 1], [0, 0, 0], [0, 0, 1]]
     mb = [(1, 3)]  # box 1 lies on box 3
-    # 2 fits as perceived, 3 is covered, 4 is too large for sure (no uncertain extent): only 1 and 0
-    assert held_measure.worth_measuring(ids, sizes, poses, uncertain, mb, container, skip=set()) == [1, 0]
-    assert held_measure.worth_measuring(ids, sizes, poses, uncertain, mb, container, skip={1}) == [0]
+    # 3 is covered, 4 has no uncertain extent, 5 is 0.5 m long for sure: 1, 0 and 2 (which fits an empty
+    # container as perceived, but may be too tall for the room left in a part-filled one), highest top first
+    assert held_measure.worth_measuring(ids, sizes, poses, uncertain, mb, container, skip=set()) == [1, 0, 2]
+    assert held_measure.worth_measuring(ids, sizes, poses, uncertain, mb, container, skip={1}) == [0, 2]

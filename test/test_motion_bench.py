@@ -4,7 +4,8 @@ import json
 import numpy as np
 import pytest
 
-from tapnet_motion.bench import ContainerMap, main as bench_main, pick_and_place
+from tapnet_motion.bench import (REST_CHECK_S, REST_MOVE_M, ContainerMap, _wait_for_rest, main as bench_main,
+                                 pick_and_place)
 from tapnet_motion.cell import CellLayout
 from tapnet_motion.planner import MotionPlanner, PlanFailure, PlannerConfig, SceneBox
 from tapnet_sim.cell import Cell
@@ -59,10 +60,26 @@ def test_pick_and_place__failed_plan_executes_nothing_and_the_arm_stays_put(cell
 def test_bench_main__sim_mode_executes_and_writes_placement_figures(tmp_path):
     out = tmp_path / "bench.json"
     bench_main(["--picks", "2", "--seed", "0", "--out", str(out)])
-    summary = json.loads(out.read_text())["summary"]
+    report = json.loads(out.read_text())
+    summary = report["summary"]
     assert summary["mode"] == "executed in simulation" and summary["picks"] == 2
     assert set(summary) >= {"success_rate", "placement_err_mm_p95", "placement_err_deg_p95", "plan_ms_median",
                             "cycle_s_median", "collisions"}
+    assert [r["pick"] for r in report["picks"]] == [0, 1]
+    assert all(r["outcome"] in {"success", "infeasible", "no plan", "collision", "not held", "beyond tolerance"}
+               for r in report["picks"])
+
+
+def test_wait_for_rest__reads_the_scene_only_once_a_sliding_box_has_stopped():
+    import pybullet as p
+
+    with Cell(SimConfig(), prefer_egl=False) as cell:
+        cell.scene.add_boxes_layout(np.array([[40, 30, 20]]), np.array([[50, 50, 0]]))
+        p.resetBaseVelocity(cell.scene.box_bodies[0], [0.4, 0.0, 0.0], [0.0, 0.0, 0.0], physicsClientId=cell.client)
+        _wait_for_rest(cell)
+        before = cell.scene.world_T_box(0)[:3, 3]
+        cell.scene.step(REST_CHECK_S)
+        assert np.linalg.norm(cell.scene.world_T_box(0)[:3, 3] - before) <= REST_MOVE_M
 
 
 @pytest.mark.parametrize("pillar_cells, expected_z", [(10, None), (80, 0.3)])
@@ -81,3 +98,17 @@ def test_dbl_slot__needs_support_on_every_side_of_the_centre():
     assert container_map.dbl_slot(heights, np.array([98, 98]), 0.05) is None
     heights[60:, 60:] = 0.3  # a support in the last quadrant too
     assert container_map.dbl_slot(heights, np.array([98, 98]), 0.05)[2] == pytest.approx(0.3)
+
+
+@pytest.mark.parametrize("tilt_deg, spread_m", [(0.0, 0.0), (5.0, 0.08 * np.sin(np.radians(5.0)))])
+def test_heights__a_tilted_box_tops_its_cells_with_its_slope(tilt_deg, spread_m):
+    # A 8 cm cube on the container floor: level, every cell under its top face is at 8 cm; tilted about y,
+    # the cells under its top face span the face's rise (7 mm at 5 degrees), not its bounding box's top.
+    layout = CellLayout()
+    t = np.radians(tilt_deg)
+    world_T_box = np.eye(4)
+    world_T_box[:3, :3] = [[np.cos(t), 0, np.sin(t)], [0, 1, 0], [-np.sin(t), 0, np.cos(t)]]
+    world_T_box[:3, 3] = np.array(layout.container_min_corner) + [0.2, 0.2, 0.04]
+    heights = ContainerMap(layout).heights([SceneBox(0, world_T_box, np.full(3, 0.08))])
+    under_face = heights[45:55, 45:55]  # the middle 4 cm of the face, clear of its edges and the gap around
+    assert under_face.max() - under_face.min() == pytest.approx(spread_m / 2, abs=0.0015)

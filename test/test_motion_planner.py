@@ -172,6 +172,25 @@ def test_plan_pick_place__box_against_a_source_wall_is_lifted_clear_of_it(planne
                                [0.0, escape_m, planner.config.lift_off_m], atol=1e-6)
 
 
+@pytest.mark.parametrize("overlap_m, planned", [(0.0005, True), (0.0015, False)])
+def test_plan_pick_place__box_wedged_against_a_wall_slides_straight_up_it(planner, q_home, overlap_m, planned):
+    # Flush with the source area's -y wall (y = -0.74) and with a taller neighbour on its +y side, each
+    # overlapping it by overlap_m at detected sizes: no escape moves it away from both, so it rises
+    # straight up along them, as long as it overlaps them by no more than slide_depth_m (1 mm).
+    y = -0.74 + 0.05 - overlap_m
+    wedged = SceneBox(0, translation(0.0, y, 0.80), np.array([0.12, 0.10, 0.10]))
+    neighbour = SceneBox(1, translation(0.0, y + 0.10 - overlap_m, 0.85), np.array([0.12, 0.10, 0.20]))
+    plan = planner.plan_pick_place([wedged, neighbour], 0, 4, 1, SLOT_CORNER, SLOT_EXTENT, q_home)
+    assert isinstance(plan, PickPlacePlan) == planned, plan
+    if planned:
+        lift_off = next(seg for seg in plan.segments if seg.name == "lift")
+        world_T_tcp = np.asarray(planner.layout.world_T_base) @ planner.kin.fk(lift_off.q_end)
+        np.testing.assert_allclose(world_T_tcp[:3, 3] - plan.world_T_tool_pick[:3, 3],
+                                   [0.0, 0.0, planner.config.lift_off_m], atol=1e-6)
+    else:
+        assert "held box with" in plan.reason and "(lift)" in plan.reason
+
+
 @pytest.mark.parametrize("shift_m, planned", [(0.0, True), (0.01, False)])
 def test_plan_pick_place__lift_escapes_a_neighbour_leaning_on_the_side(planner, q_home, shift_m, planned):
     # A slab tilted 30 degrees whose upper edge reaches over the target's +x side. Touching the target it

@@ -4,7 +4,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from tapnet_perception.rgbd import RgbdFrame
-from tapnet_perception.source_perception import perceive_source
+from tapnet_perception.source_perception import over_area, perceive_source
 from tapnet_perception.synthetic_rgbd import SyntheticBox, render, top_down_camera
 
 TABLE_Z = 0.75
@@ -112,3 +112,11 @@ def test_perceive_source__depth_noise_of_a_far_sensor_still_gives_the_box():
     result = perceive_source(RgbdFrame(frame.color, frame.depth + noise, K, WORLD_T_CAMERA, TABLE_Z))
     assert result.status == "ok" and len(result.boxes) == 1
     np.testing.assert_allclose(result.boxes[0].size[:2], [0.20, 0.12], atol=0.004)
+
+
+def test_over_area__keeps_only_boxes_centred_over_the_source_area():
+    """Two boxes in one frame, one over the source area and one beside it (the container's, say)."""
+    found = perceive(on_table((0.12, 0.10, 0.08), -0.12, -0.45), on_table((0.12, 0.10, 0.08), 0.15, -0.45)).boxes
+    assert len(found) == 2
+    kept = over_area(found, (-0.3, -0.6), (0.0, -0.3))
+    assert len(kept) == 1 and kept[0].world_T_box[0, 3] == pytest.approx(-0.12, abs=0.01)

@@ -3,7 +3,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from tapnet_perception.cuboid_fit import Cuboid
 from tapnet_perception.source_perception import perceive_source
+from tapnet_perception.split_tops import SplitTopConfig, _alike
 from tapnet_perception.synthetic_rgbd import SyntheticBox, render, top_down_camera
 
 TABLE_Z = 0.75
@@ -70,3 +72,26 @@ def test_cuboid_fit__a_lower_box_beside_on_one_side_is_not_the_support():
     found = perceive(tall, lower)
     top = max(found, key=lambda b: b.world_T_box[2, 3] + b.size[2] / 2)
     assert top.size[2] == pytest.approx(0.16, abs=0.004)
+
+
+def _piece(centre, normal, face) -> Cuboid:
+    """A detected top piece at ``centre`` whose fitted top normal is ``normal`` (X, Y level-ish)."""
+    z = np.asarray(normal, float) / np.linalg.norm(normal)
+    x = np.cross([0.0, 1.0, 0.0], z)
+    world_T_box = np.eye(4)
+    world_T_box[:3, :3] = np.column_stack([x / np.linalg.norm(x), np.cross(z, x / np.linalg.norm(x)), z])
+    world_T_box[:3, 3] = np.asarray(centre) - 0.05 * z
+    return Cuboid(world_T_box=world_T_box, size=np.array([0.2, 0.1, 0.1]), uncertain=np.array([False, False, True]),
+                  truncated=False, occluded=True, open_sides=np.zeros((2, 2), bool),
+                  seen_top_centre=np.asarray(centre, float), faces=(face,))
+
+
+@pytest.mark.parametrize("other_z, alike", [(TABLE_Z + 0.1, True), (TABLE_Z + 0.12, False)])
+def test_split_tops__pieces_are_coplanar_when_either_fitted_plane_holds_the_other(other_z, alike):
+    # The larger piece's fitted normal is 6 degrees off: 12 cm away its plane passes 12 mm from the
+    # level smaller piece, whose own plane holds the larger's centre. A piece 2 cm higher is another top.
+    tilted = _piece((0.0, 0.0, TABLE_Z + 0.1), (np.sin(np.radians(6)), 0.0, np.cos(np.radians(6))), face=0)
+    level = _piece((0.12, 0.0, other_z), (0.0, 0.0, 1.0), face=1)
+    counts = np.array([500, 100])
+    colour = {0: np.zeros(3), 1: np.zeros(3)}
+    assert _alike(tilted, level, counts, colour, SplitTopConfig()) is alike

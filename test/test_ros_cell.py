@@ -225,7 +225,7 @@ def test_tapnet_cell__sigint_stops_every_node_and_keeps_the_finished_episodes(tm
     ros_support.require_ros_graph()
     mark = uuid.uuid4().hex
     launcher = subprocess.Popen(
-        ros_support.wrapped([sys.executable, "-m", "tapnet_policy.nodes.launch_cell", "--episodes", "5", "--boxes", "3",
+        ros_support.wrapped([sys.executable, "-m", "tapnet_policy.nodes.launch_cell", "--episodes", "30", "--boxes", "3",
                              "--seed", "2", "--perception", "truth", "--motion", "teleport", "--out", str(tmp_path)]),
         env=ros_support.ros_env(**{ros_support.GUARD: "1"}, TAPNET_TEST_MARK=mark, ROS_LOG_DIR=str(tmp_path / "ros_log")),
         stdout=subprocess.PIPE, text=True)
@@ -246,7 +246,7 @@ def test_tapnet_cell__sigint_stops_every_node_and_keeps_the_finished_episodes(tm
             return False
     assert [pid for pid in os.listdir("/proc") if pid.isdigit() and marked(pid)] == []
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert summary["error"] == "interrupted (SIGINT)" and 1 <= len(summary["episodes"]) < 5
+    assert summary["error"] == "interrupted (SIGINT)" and 1 <= len(summary["episodes"]) < 30
 
 
 def test_ros_cell__rgbd_episode_remeasures_held_boxes_and_packs_what_it_planned(tmp_path):
@@ -271,3 +271,22 @@ def test_tapnet_cell__refuses_an_unknown_policy_before_starting_anything(tmp_pat
     assert launch_cell.run(launch_cell.parse_args(["--out", str(tmp_path), "--policy", "tapnet+++"])) == 2
     assert "--policy 'tapnet+++'" in capsys.readouterr().err
     assert not (tmp_path / "logs").exists()
+
+
+def test_tapnet_cell__stops_with_the_reason_when_a_node_crash_loops(tmp_path):
+    """A node that dies at every start (here a parameter of the wrong type) is not restarted forever: the
+    cell stops, exits 1, and summary.json names the node and its last log line."""
+    ros_support.require_ros_graph()
+    params = tmp_path / "cell.yaml"
+    config = (Path(__file__).resolve().parents[1] / "config" / "cell.yaml").read_text()
+    wall = "    source_wall_top_z: 1.0 "  # the policy node's
+    assert config.count(wall) == 1
+    params.write_text(config.replace(wall, "    source_wall_top_z: not-a-height "))
+    done = ros_support.run_in_loopback(
+        [sys.executable, "-m", "tapnet_policy.nodes.launch_cell", "--episodes", "1", "--boxes", "3",
+         "--perception", "truth", "--motion", "teleport", "--params", str(params), "--out", str(tmp_path / "run"),
+         "--timeout", "200"], timeout_s=240, ROS_LOG_DIR=str(tmp_path / "ros_log"))
+    assert done.returncode == 1, f"{done.stdout[-3000:]}\n{done.stderr[-3000:]}"
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["error"].startswith("node policy exited 5 times within 60 s"), summary["error"]
+    assert "source_wall_top_z" in summary["error"] and summary["episodes"] == []

@@ -5,7 +5,6 @@ from tapnet_perception.held_box import measure_held_box
 from tapnet_perception.rgbd import RgbdFrame
 from tapnet_sim.cell import Cell
 from tapnet_sim.config import SimConfig
-from tapnet_sim.nodes.teleport import top_centre
 
 
 def test_show_held_box__perception_measures_the_true_extents_and_the_pile_stays_put():
@@ -14,11 +13,11 @@ def test_show_held_box__perception_measures_the_true_extents_and_the_pile_stays_
     with Cell(config, prefer_egl=False) as cell:
         cell.scene.add_boxes_stacked(sizes, np.random.default_rng(4))
         truth = cell.scene.boxes()
-        box = max(truth, key=lambda b: top_centre(b.world_T_box, b.size_m)[2])  # the highest: its top is free
+        box = max(truth, key=lambda b: _top_face_centre(b)[2])  # the highest: its top is free
         up = int(np.argmax(np.abs(box.world_T_box[2, :3])))  # the local axis nearest world z
         tip = np.eye(4)
         tip[:3, :3] = _z_along(box.world_T_box[:3, :3], up)
-        tip[:3, 3] = top_centre(box.world_T_box, box.size_m)
+        tip[:3, 3] = _top_face_centre(box)
         before = [b.world_T_box for b in cell.scene.boxes()]
         frame, world_T_tip = cell.show_held_box(box.box_id, tip)
         after = [b.world_T_box for b in cell.scene.boxes()]
@@ -37,3 +36,9 @@ def _z_along(rotation: np.ndarray, up: int) -> np.ndarray:
     down = -rotation[:, up] * np.sign(rotation[2, up])
     x = rotation[:, (up + 1) % 3]
     return np.column_stack([x, np.cross(down, x), down])
+
+
+def _top_face_centre(box) -> np.ndarray:
+    """(3,) centre of the face of ``box`` (a BoxTruth) that looks most upward."""
+    up = int(np.argmax(np.abs(box.world_T_box[2, :3])))
+    return box.world_T_box[:3, 3] + box.world_T_box[:3, up] * np.sign(box.world_T_box[2, up]) * box.size_m[up] / 2

@@ -1,6 +1,7 @@
-"""The teleport shortcut's bookkeeping: which simulator box a perceived one is, and where it goes."""
+"""The teleport shortcut's bookkeeping: which simulator box a plan's suction cup takes, and where it goes."""
 import numpy as np
 
+from tapnet_sim.cell import Cell
 from tapnet_sim.nodes import teleport
 
 
@@ -12,26 +13,6 @@ def box_pose(x, y, z, yaw=0.0):
     return pose
 
 
-def test_nearest_box__a_perceived_box_too_tall_below_still_matches_its_box_by_the_top():
-    """Two boxes side by side, 0.2 m tall; the perceived one's unseen bottom was put 0.16 m too low, so
-    its centre sits 0.08 m below the true one: it must still be box 1, not nobody."""
-    sizes = [np.array([0.2, 0.2, 0.2])] * 2
-    truth = [box_pose(0.0, 0.0, 0.1), box_pose(0.25, 0.0, 0.1, yaw=0.3)]
-    tops = np.array([teleport.top_centre(pose, size) for pose, size in zip(truth, sizes)])
-    perceived_size = np.array([0.2, 0.2, 0.36])
-    perceived = box_pose(0.25, 0.0, 0.2 - 0.18, yaw=0.3)
-    assert np.linalg.norm(perceived[:3, 3] - truth[1][:3, 3]) > teleport.MATCH_RADIUS_M
-    assert teleport.nearest_box(tops, [0, 1], teleport.top_centre(perceived, perceived_size)) == 1
-    assert teleport.nearest_box(tops, [0], teleport.top_centre(perceived, perceived_size)) == -1
-
-
-def test_top_centre__of_a_box_lying_on_its_side_uses_the_upward_extent():
-    lying = np.eye(4)
-    lying[:3, :3] = [[1, 0, 0], [0, 0, -1], [0, 1, 0]]  # local Y points up
-    lying[:3, 3] = [0.1, 0.2, 0.05]
-    np.testing.assert_allclose(teleport.top_centre(lying, [0.3, 0.1, 0.2]), [0.1, 0.2, 0.1])
-
-
 def test_teleport_target__the_true_bottom_lands_on_the_planned_bottom():
     sim = box_pose(0.0, 0.0, 0.1)
     perceived = box_pose(0.0, 0.0, 0.02)
@@ -40,3 +21,39 @@ def test_teleport_target__the_true_bottom_lands_on_the_planned_bottom():
                                       np.array([0.2, 0.2, 0.36]), clearance_m=0.0)
     assert np.isclose(target[2, 3] - 0.1, 0.18 - 0.18)
     np.testing.assert_allclose(target[:2, 3], [1.0, 0.5])
+
+
+def tip_pose(position, approach):
+    """A suction tip at ``position`` whose z (into the face) is ``approach``."""
+    z = np.asarray(approach, float) / np.linalg.norm(approach)
+    x = np.cross([0.0, 1.0, 0.0], z) if abs(z[1]) < 0.9 else np.cross([1.0, 0.0, 0.0], z)
+    pose = np.eye(4)
+    pose[:3, :3] = np.column_stack([x / np.linalg.norm(x), np.cross(z, x / np.linalg.norm(x)), z])
+    pose[:3, 3] = position
+    return pose
+
+
+def test_first_contact__the_cup_meets_what_is_there_not_what_the_plan_thought_was_there():
+    """Box 1 (0.08 m tall) stands on box 0 (0.16 m), both on the table at z 0.75."""
+    with Cell(prefer_egl=False) as cell:
+        cell.scene.add_boxes_layout(np.array([[50, 50, 40], [30, 30, 20], [20, 20, 20]]),
+                                    np.array([[0, 0, 0], [10, 10, 40], [70, 0, 0]]))
+        truth, bodies = cell.scene.boxes(), cell.scene.box_bodies
+        top = truth[1].world_T_box[:3, 3] + [0.0, 0.0, 0.04]
+        down = [0.0, 0.0, -1.0]
+        # a top perceived 3 cm too high (or low): the cup meets box 1 that far past (or before) the plan
+        for error in (0.03, -0.03):
+            body, offset = cell.scene.first_contact(tip_pose(top + [0, 0, error], down), teleport.CUP_LOOKOUT_M)
+            assert body == bodies[1] and np.isclose(offset, error, atol=2e-3)
+        # beside box 1, on box 0's top: box 0, though nothing there was planned as box 0
+        beside = truth[0].world_T_box[:3, 3] + [0.08, 0.08, 0.08]
+        assert cell.scene.first_contact(tip_pose(beside, down), teleport.CUP_LOOKOUT_M)[0] == bodies[0]
+        # from the side, along -x onto box 0's +x face (box 2 is 8 cm further along x)
+        side = truth[0].world_T_box[:3, 3] + [0.1, 0.0, 0.0]
+        assert cell.scene.first_contact(tip_pose(side, [-1.0, 0.0, 0.0]), teleport.CUP_LOOKOUT_M)[0] == bodies[0]
+        # over the gap between box 0 and box 2, 5 cm above the table: the table, 5 cm beyond the contact
+        gap = [(truth[0].world_T_box[0, 3] + truth[2].world_T_box[0, 3]) / 2, truth[2].world_T_box[1, 3], 0.8]
+        body, offset = cell.scene.first_contact(tip_pose(gap, down), teleport.CUP_LOOKOUT_M)
+        assert cell.scene.box_id_of_body(body) == -1 and np.isclose(offset, 0.05, atol=2e-3)
+        # high above the cell: nothing
+        assert cell.scene.first_contact(tip_pose(top + [0, 0, 2.0], down), teleport.CUP_LOOKOUT_M)[0] == -1

@@ -7,9 +7,10 @@ face is free (rays from above hit it first) from that face, keeps the face up an
 the container at the deepest-bottom-left spot of the container's height map, in the better of the two
 90-degree turns. The plan's joint trajectory is executed on the simulated arm, the suction cup switched
 on and off at its dwells, the scene settled; the box's resting pose is compared with the planned one.
-Each pick starts where the last one left the arm. A scene ends when the container or the pickable boxes
-run out. Boxes at rest may sleep (Bullet's deactivation, woken by anything moving near them), which
-makes a physics step 2 to 3 times cheaper on average; every control tick is still stepped.
+Each pick starts where the last one left the arm and reads the scene only once no box moves any more
+(``_wait_for_rest``). A scene ends when the container or the pickable boxes run out. Boxes at rest may
+sleep (Bullet's deactivation, woken by anything moving near them), which makes a physics step 2 to 3
+times cheaper on average; every control tick is still stepped.
 
 ``--no-sim``: planning only, in the same cell, from its home pose, over random scenes of up to
 ``--clutter`` boxes resting on the source area with random faces down and yaws; the first is grasped from
@@ -18,7 +19,10 @@ container floor. Pairs whose pick or place pose has no IK solution are redrawn.
 
     tapnet-motion-bench --picks 200 --seed 0 --out out/motion_bench.json [--no-sim]
 
-Writes JSON ``{"summary": {...}, "failures": {reason: count}}``. A pick is *feasible* unless the planner
+Writes JSON ``{"summary": {...}, "failures": {reason: count}}``, in simulation with ``"picks": [...]``, one
+record a pick: its scene, box, packing state, outcome (success, infeasible, no plan, collision, not held,
+beyond tolerance), the planner's reason or the collisions (parts, the plan segment each began in, time,
+deepest penetration) and the placement error. A pick is *feasible* unless the planner
 proves that no chain of its pattern exists (``PlanFailure.infeasible``): the face cannot be grasped, no
 IK solution or only colliding ones at a key pose (pick, place, the safe levels above them) on every
 branch and tool turn, or another box lies over the target so that it cannot rise straight up. The cell
@@ -36,6 +40,7 @@ from collections import Counter
 from pathlib import Path
 
 import numpy as np
+from scipy.ndimage import maximum_filter
 
 from .cell import CellLayout
 from .grasp import GraspFailure, container_axes, place_tool_pose, placed_box_poses, plan_grasp
@@ -56,6 +61,16 @@ LIFT_OFF_M = 1e-3
 boxes it rested on or against, not a collision."""
 MAX_TILT_COS = np.cos(np.radians(30.0))
 """Boxes whose upward face tilts more than 30 degrees from level are not picked."""
+REST_CHECK_S = 0.2
+"""Before a pick reads the scene, physics runs this long at the control rate with the arm holding still ..."""
+REST_MOVE_M, REST_TURN_RAD = 2e-4, 1e-3
+"""... and the boxes count as at rest when none moved or turned more than this meanwhile (m, rad)."""
+REST_ROUNDS = 25
+"""Most such checks before a pick reads the scene anyway (5 s of simulated time)."""
+SLEEP_MOTION = 4e-6
+"""A box may sleep once ``|v|^2 + |w|^2`` (m^2/s^2 and rad^2/s^2) stayed below this for Bullet's two
+seconds: 2 mm/s, the settle's speed. Bullet's own 0.05 (0.22 m/s) lets a box that slides or tips slowly
+fall asleep where it has not come to rest, and ``_wait_for_rest`` would take it for resting."""
 SAMPLE_HZ = 100.0
 """Rate the plan is sampled at for the simulator, which interpolates linearly between samples."""
 SUPPORT_FRACTION = 0.6
@@ -161,8 +176,10 @@ class ContainerMap:
         self.cells = np.round(np.asarray(layout.container_size_m) / UNIT_M).astype(int)  # (x, y, z) units
 
     def heights(self, boxes: list[SceneBox]) -> np.ndarray:
-        """``(X, Y)`` top height (m above the inner floor) of every cell, from the world bounding boxes of
-        ``boxes`` (those in the container), each grown by ``GAP_UNITS`` cells around."""
+        """``(X, Y)`` top height (m above the inner floor) of every cell, from ``boxes`` (those in the
+        container): the highest of each box's top surface at the cell's corners, spread ``GAP_UNITS`` cells
+        around. A tilted box's top is the slope it is, not the flat top of its bounding box, so a slot on
+        it fails the support test instead of the placed box sliding down it (15 mm and 5 degrees seen)."""
         heights = np.zeros(self.cells[:2])
         origin = np.asarray(self.layout.container_min_corner)
         for box in boxes:
@@ -170,8 +187,13 @@ class ContainerMap:
             lo = np.floor((box.world_T_box[:3, 3] - half - origin) / UNIT_M).astype(int)[:2] - GAP_UNITS
             hi = np.ceil((box.world_T_box[:3, 3] + half - origin) / UNIT_M).astype(int)[:2] + GAP_UNITS
             lo, hi = np.maximum(lo, 0), np.minimum(hi, self.cells[:2])
+            if np.any(hi <= lo):
+                continue
+            corners = np.stack(np.meshgrid(*(np.arange(a, b + 1) for a, b in zip(lo, hi)), indexing="ij"), -1)
+            top = _top_z(box, origin[:2] + UNIT_M * corners) - origin[2]  # (nx + 1, ny + 1)
+            cells = np.maximum.reduce([top[:-1, :-1], top[1:, :-1], top[:-1, 1:], top[1:, 1:]])
             region = heights[lo[0]:hi[0], lo[1]:hi[1]]
-            np.maximum(region, box.world_T_box[2, 3] + half[2] - origin[2], out=region)
+            np.maximum(region, maximum_filter(cells, size=2 * GAP_UNITS + 1, mode="nearest"), out=region)
         return heights
 
     def dbl_slot(self, heights: np.ndarray, footprint_units: np.ndarray, height_m: float):
@@ -198,6 +220,18 @@ class ContainerMap:
         lowest = np.argwhere(stands & (rest <= z + 1e-9))
         x, y = lowest[np.lexsort((lowest[:, 0], -lowest[:, 1]))[0]]
         return np.array([(x + GAP_UNITS) * UNIT_M, (y + GAP_UNITS) * UNIT_M, z])
+
+
+def _top_z(box: SceneBox, xy: np.ndarray) -> np.ndarray:
+    """World z (shape of ``xy[..., 0]``) where vertical lines through the points ``xy`` (..., 2) leave
+    ``box`` upwards; -inf where they miss it."""
+    world_R_box, centre, half = box.world_T_box[:3, :3], box.world_T_box[:3, 3], np.asarray(box.size_m) / 2
+    a = (np.concatenate([xy, np.zeros(xy.shape[:-1] + (1,))], -1) - centre) @ world_R_box  # box coordinates at z = 0
+    b = world_R_box[2]  # their change per metre of z; a level axis by a tiny slope, whose bounds lie far out
+    b = np.where(np.abs(b) < 1e-12, 1e-12, b)
+    bounds = np.sort(np.stack([(-half - a) / b, (half - a) / b]), axis=0)  # (2, ..., 3)
+    top, bottom = bounds[1].min(axis=-1), bounds[0].max(axis=-1)
+    return np.where(top >= bottom, top, -np.inf)
 
 
 def _upward_face(world_T_box: np.ndarray) -> tuple[int, int]:
@@ -256,11 +290,12 @@ def pick_and_place(cell, planner: MotionPlanner, boxes: list[SceneBox], box_id: 
     return plan, wall_ms, cpu_ms, hit, held
 
 
-def _execute(cell, plan: PickPlacePlan, target_body: int) -> tuple[list, bool]:
+def _execute(cell, plan: PickPlacePlan, target_body: int) -> tuple[list[dict], bool]:
     """Run the plan on the simulated arm, vacuum on at the grasp dwell and off at the release dwell.
 
-    Returns the collisions reported (without the target's lift-off from its supports, ``LIFT_OFF_M``) and
-    whether the suction held the target box.
+    Returns the collisions reported (without the target's lift-off from its supports, ``LIFT_OFF_M``), each
+    ``{"parts", "segment", "t_s", "penetration_mm"}`` with the plan's segment it began in, and whether
+    the suction held the target box.
     """
     from tapnet_sim.robot import JointTrajectory  # the simulator only where the bench drives it
 
@@ -282,7 +317,12 @@ def _execute(cell, plan: PickPlacePlan, target_body: int) -> tuple[list, bool]:
             cell.suction.deactivate()
         else:
             report = cell.robot.execute(part, intended_body=target_body)
-        collisions += [f"{c.what} with {c.other} ({phase})" for c in report.collisions
+        start = traj.t_s[keep][0]
+        collisions += [{"parts": f"{c.what} with {c.other}",
+                        "segment": names[min(int(np.searchsorted(ends, start + c.first_time_s)), len(names) - 1)],
+                        "t_s": round(float(start + c.first_time_s), 3),
+                        "penetration_mm": round(1e3 * c.max_penetration_m, 2)}
+                       for c in report.collisions
                        if not (phase == "holding" and c.first_time_s == 0.0 and c.max_penetration_m < LIFT_OFF_M)]
     return collisions, held_target
 
@@ -291,18 +331,39 @@ def _let_resting_boxes_sleep(cell) -> None:
     """Let Bullet deactivate the boxes of ``cell`` while they and everything near them rest.
 
     A resting pile's contacts cost most of a physics step (about 0.7 of 0.75 ms with 20 boxes). Bullet puts
-    an island of bodies to sleep after it has rested for two seconds and wakes it as soon as a moving body
-    (the arm, the held box) comes near one of them, so nothing that the arm touches, or that a lifted
-    box leaves unsupported, is frozen.
+    an island of bodies to sleep after it has rested (``SLEEP_MOTION``) for two seconds and wakes it as soon
+    as a moving body (the arm, the held box) comes near one of them, so nothing that the arm touches, or
+    that a lifted box leaves unsupported, is frozen.
     """
     import pybullet as p
 
     for body in cell.scene.box_bodies:
-        p.changeDynamics(body, -1, activationState=p.ACTIVATION_STATE_ENABLE_SLEEPING, physicsClientId=cell.client)
+        p.changeDynamics(body, -1, activationState=p.ACTIVATION_STATE_ENABLE_SLEEPING, sleepThreshold=SLEEP_MOTION,
+                         physicsClientId=cell.client)
+
+
+def _wait_for_rest(cell) -> None:
+    """Run physics at the control rate, arm holding still, until no box moves (``REST_MOVE_M``).
+
+    The settle at the coarser settle rate can stop on an instant where a box passes its speed threshold
+    while still rocking or sliding, and the finer control-rate step can move a box on; a plan made from
+    those poses meets boxes elsewhere (5.7 mm and 1.6 degrees seen under a grasp).
+    """
+    scene = cell.scene
+    before = [scene.world_T_box(i) for i in range(len(scene.box_bodies))]
+    for _ in range(REST_ROUNDS):
+        scene.step(REST_CHECK_S)
+        after = [scene.world_T_box(i) for i in range(len(scene.box_bodies))]
+        if all(np.linalg.norm(a[:3, 3] - b[:3, 3]) <= REST_MOVE_M
+               and np.arccos(np.clip((np.trace(b[:3, :3].T @ a[:3, :3]) - 1) / 2, -1.0, 1.0)) <= REST_TURN_RAD
+               for a, b in zip(after, before)):
+            return
+        before = after
 
 
 def run_sim(picks: int, seed: int) -> dict:
-    """Plan and execute ``picks`` pick-and-places in simulated scenes; the summary and failure counts."""
+    """Plan and execute ``picks`` pick-and-places in simulated scenes; the summary, failure counts and a
+    record of every pick (``_pick_record``)."""
     from tapnet_sim.cell import Cell
     from tapnet_sim.cli import generate_sizes
     from tapnet_sim.config import SimConfig
@@ -313,7 +374,7 @@ def run_sim(picks: int, seed: int) -> dict:
     planner = MotionPlanner(layout, PlannerConfig.for_tool(config.robot.cup_length_m))
     container_map = ContainerMap(layout)
     rng = np.random.default_rng(seed)
-    plan_ms, cpu_ms, cycle_s, errors_mm, errors_deg, failures = [], [], [], [], [], Counter()
+    plan_ms, cpu_ms, cycle_s, errors_mm, errors_deg, failures, records = [], [], [], [], [], Counter(), []
     attempts, successes, collisions, scenes, infeasible = 0, 0, 0, 0, 0
     while attempts < picks:
         scenes += 1
@@ -322,6 +383,7 @@ def run_sim(picks: int, seed: int) -> dict:
             _let_resting_boxes_sleep(cell)
             skipped: set = set()
             while attempts < picks:
+                _wait_for_rest(cell)
                 task = _pick_task(rng, planner, cell, container_map, skipped)
                 if task is None:
                     break
@@ -331,20 +393,29 @@ def run_sim(picks: int, seed: int) -> dict:
                                                             extent)
                 plan_ms.append(wall)
                 cpu_ms.append(cpu)
+                record = {"pick": attempts - 1, "scene": scenes - 1, "box": box_id, "state": state, "side": side,
+                          "plan_ms": round(wall, 1)}
+                records.append(record)
                 if isinstance(plan, PlanFailure):
                     failures[("infeasible: " if plan.infeasible else "plan: ") + _reason_kind(plan.reason)] += 1
                     infeasible += plan.infeasible
                     skipped.add(box_id)
+                    record.update(outcome="infeasible" if plan.infeasible else "no plan", reason=plan.reason)
                     continue
                 cycle_s.append(plan.duration_s)
                 collisions += len(hit)
-                failures.update(f"execution: collision of {h}" for h in hit)
+                failures.update(f"execution: collision of {h['parts']} ({h['segment']})" for h in hit)
                 if not held:
                     failures["execution: suction did not hold the box"] += 1
                 error_mm, error_deg = placement_error(cell.scene.world_T_box(box_id), plan, planner)
                 errors_mm.append(error_mm)
                 errors_deg.append(error_deg)
-                if hit or not held or error_mm > TOLERANCE_MM or error_deg > TOLERANCE_DEG:
+                placed = error_mm <= TOLERANCE_MM and error_deg <= TOLERANCE_DEG
+                record.update(outcome=("collision" if hit else "not held" if not held else
+                                       "success" if placed else "beyond tolerance"),
+                              collisions=hit, error_mm=round(error_mm, 2), error_deg=round(error_deg, 2),
+                              cycle_s=round(plan.duration_s, 2))
+                if hit or not held or not placed:
                     failures["execution: placed beyond tolerance"] += int(held and not hit)
                     skipped.add(box_id)
                 else:
@@ -355,8 +426,9 @@ def run_sim(picks: int, seed: int) -> dict:
                "success_rate_feasible": successes / max(attempts - infeasible, 1),
                "placement_err_mm_p95": _percentile(errors_mm, 95), "placement_err_mm_max": _max(errors_mm),
                "placement_err_deg_p95": _percentile(errors_deg, 95), "placement_err_deg_max": _max(errors_deg),
-               **_timing(plan_ms, cpu_ms, cycle_s), "collisions": collisions}
-    return {"summary": summary, "failures": dict(failures.most_common())}
+               **_timing(plan_ms, cpu_ms, cycle_s), "collisions": collisions,
+               "picks_with_collisions": sum(bool(r.get("collisions")) for r in records)}
+    return {"summary": summary, "failures": dict(failures.most_common()), "picks": records}
 
 
 def placement_error(world_T_box: np.ndarray, plan: PickPlacePlan, planner: MotionPlanner) -> tuple[float, float]:

@@ -143,10 +143,12 @@ class CollisionChecker:
 
     def check_path(self, waypoints: np.ndarray, obstacles: list[Obstacle],
                    held: tuple[np.ndarray, np.ndarray] | None = None,
-                   ignore_contacts_at: float | None = None, ignored: frozenset[str] = frozenset()) -> Contact | None:
+                   ignore_contacts_at: float | None = None, ignored: frozenset[str] = frozenset(),
+                   depth_m: float = 0.0) -> Contact | None:
         """``check_line`` along the joint polyline ``waypoints`` (m, 6) in one batch; the contact's
         fraction is of the whole polyline (piece ``i`` spans ``i / (m - 1)`` to ``(i + 1) / (m - 1)``).
-        Equal waypoints check that one configuration."""
+        Equal waypoints check that one configuration. Parts overlapping by up to ``depth_m`` (coal's signed
+        distance) do not count: a box sliding along one it already touched."""
         waypoints = np.asarray(waypoints, dtype=float)
         dq = np.diff(waypoints, axis=0)  # (m - 1, 6)
         reach = self.reach_m + (np.linalg.norm(held[1]) if held is not None else 0.0)
@@ -194,10 +196,10 @@ class CollisionChecker:
                     b = int(pairs[-1 - o, 1])
                     tf_b = tfs.get((k, b)) or tfs.setdefault((k, b), _transform(poses[k, b]))
                     d, moving = self._distance(shapes[p], tf, shapes[b], tf_b), 2.0
-                if d <= 0.0:
+                if d <= -depth_m:
                     first = (k, names[p], obstacles[o].name if o >= 0 else names[int(pairs[-1 - o, 1])])
                     break
-                i = bisect.bisect_left(samples, k + max(1, int(d / (moving * step_m))), i + 1)
+                i = bisect.bisect_left(samples, k + max(1, int((d + depth_m) / (moving * step_m))), i + 1)
         return None if first is None else Contact(float(fractions[first[0]]), first[1:])
 
     def held_contacts(self, q: np.ndarray, obstacles: list[Obstacle],
@@ -214,6 +216,12 @@ class CollisionChecker:
         tf = _transform(poses[0, -1])
         return frozenset(obstacles[o].name for o in near.tolist()
                          if self._distance(parts.shapes[-1], tf, *scene.coal(o)) <= 0.0)
+
+    def touching(self, box: Obstacle, obstacles: list[Obstacle]) -> frozenset[str]:
+        """Names of the ``obstacles`` that ``box`` touches or overlaps."""
+        shape, tf = coal.Box(*box.size_m), _transform(box.world_T_box)
+        scene = self._prepared(obstacles)
+        return frozenset(ob.name for o, ob in enumerate(obstacles) if self._distance(shape, tf, *scene.coal(o)) <= 0.0)
 
     def _parts(self, held: tuple[np.ndarray, np.ndarray] | None) -> "_Parts":
         """The robot's collision parts, and the held box ``(tcp_T_box, size_m)`` as one more on the last joint."""

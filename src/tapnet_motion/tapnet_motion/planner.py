@@ -23,9 +23,10 @@ then the key poses alone are checked, then the motions. Over its first ``lift_of
 held box's contacts with what it touched at the pick (supports, neighbours, walls; never a box lying
 over it) do not count; above that those count between detected sizes, without the size margins, so a
 box 2 mm from a neighbour rises past it while one leaning on a wall is not dragged up it (it is lifted
-away from the wall). While it goes down the last ``approach_distance_m`` into the slot its contacts with
-what it touches there do not count. The tool is a cylinder to its
-tip; at the grasp and the release the tip meets the grasped face where it was detected, half the size
+away from the wall); only a box wedged so that it cannot move away slides straight up along what it
+touches where it lies, never more than ``slide_depth_m`` into it. While it goes down the last
+``approach_distance_m`` into the slot its contacts with what it touches there do not count. The tool is
+a cylinder to its tip; at the grasp and the release the tip meets the grasped face where it was detected, half the size
 margin below the TCP, so nothing else may touch it. Straight TCP lines near contact are joint lines
 split where they stray from the line (``linear.py``); the others are one joint line, split only where
 it collides, so a lowering between open space has one stop and one along a wall a few. Poses are 4x4 in the world frame (``cell.py``), joints ``(6,)``
@@ -70,6 +71,10 @@ class PlannerConfig:
     lift_escapes_m: tuple[float, ...] = (0.002, 0.005, 0.01, 0.02, 0.04)
     """Where the straight lift collides, lift-offs that also move this far away from what the box
     touched beside it at the pick are tried, metres."""
+    slide_depth_m: float = 0.001
+    """Above the lift-off the held box may stay in a contact it had where it lay (a wall or neighbour it
+    leans on, at detected sizes) while it overlaps it by no more than this, metres: the bench's
+    ``LIFT_OFF_M``, the depth to which such a contact is the box leaving its neighbours."""
     line_splits: int = 4
     """Most halvings of a straight line away from contact (raise, lower, retreat) where its joint line
     collides: up to 16 pieces, within about 1/256 of the single joint line's deviation from the TCP line."""
@@ -332,9 +337,29 @@ class MotionPlanner:
         neighbour it leans on), the lift-off also moves ``lift_escapes_m`` horizontally away from those
         sides (the contacts at the pick behind the move and below the box do not count, those ahead of it
         count between detected sizes), and the box rises straight
-        up from there to the safe level moved as far. The failure reported is the straight lift's: a box lying over the target there makes it
-        a movement block (infeasible).
+        up from there to the safe level moved as far. Where that collides too, the box rises straight up
+        sliding along what it touches where it lies (``slide_depth_m``): wedged between a wall and a
+        neighbour it cannot move away from either. The failure reported is the straight lift's: a box
+        lying over the target there makes it a movement block (infeasible).
         """
+        failure = self._lift_or_escape(chain, scene, grasp, world_T_pick_top, picked_from, over)
+        if failure is None or failure.movement_block:
+            return failure
+        detected = Obstacle(scene.target.name, scene.target.world_T_box, grasp.size_m - self.config.grasp.size_margin_m)
+        slide = self.checker.touching(detected, scene.detected) & picked_from
+        if not slide:
+            return failure
+        trial = list(chain)
+        lift_off = min(self.config.lift_off_m, self.config.approach_distance_m)
+        if self._lift_lines(trial, scene, grasp, np.zeros(3), lift_off, world_T_pick_top, picked_from, picked_from,
+                            frozenset(), slide) is None:
+            chain[:] = trial
+            return None
+        return failure
+
+    def _lift_or_escape(self, chain: list, scene: "PlanScene", grasp: Grasp, world_T_pick_top: np.ndarray,
+                        picked_from: frozenset[str], over: frozenset[str]) -> PlanFailure | None:
+        """``_lift``'s straight lift and its escapes, without sliding."""
         lift_off = min(self.config.lift_off_m, self.config.approach_distance_m)
         trial = list(chain)
         straight = _movement_blocked(self._lift_lines(trial, scene, grasp, np.zeros(3), lift_off, world_T_pick_top,
@@ -363,11 +388,12 @@ class MotionPlanner:
 
     def _lift_lines(self, chain: list, scene: "PlanScene", grasp: Grasp, shift: np.ndarray, lift_off: float,
                     world_T_pick_top: np.ndarray, ignored: frozenset[str], graze: frozenset[str],
-                    graze_off: frozenset[str]) -> PlanFailure | None:
+                    graze_off: frozenset[str], slide: frozenset[str] = frozenset()) -> PlanFailure | None:
         """The lift-off to ``lift_off`` above the pick moved by ``shift`` (3,), up to ``approach_distance_m``
         there, then the raise to ``world_T_pick_top`` moved by ``shift``; appended to ``chain`` when free.
         Along the lift-off the contacts with ``ignored`` do not count and those with ``graze_off`` count
-        between detected sizes; above it those with ``graze`` count between detected sizes."""
+        between detected sizes; above it those with ``graze`` count between detected sizes, those with
+        ``slide`` among them only deeper than ``slide_depth_m``."""
         world_T_off = _raised(grasp.world_T_tool, lift_off)
         world_T_off[:3, 3] += shift
         world_T_up = _raised(world_T_off, self.config.approach_distance_m - lift_off)
@@ -376,7 +402,8 @@ class MotionPlanner:
         return (self._add_lines(chain, scene, [("lift", world_T_off, True, True)], grasp, ignored=ignored,
                                 graze=graze_off)
                 or self._add_lines(chain, scene, [("lift", world_T_up, True, True),
-                                                  ("raise", world_T_top, True, False)], grasp, graze=graze))
+                                                  ("raise", world_T_top, True, False)], grasp, graze=graze,
+                                   slide=slide))
 
     def _world_fk(self, q: np.ndarray) -> np.ndarray:
         """World pose (4x4) of the TCP at ``q`` (6,)."""
@@ -437,7 +464,8 @@ class MotionPlanner:
 
     def _first_contact(self, motions: "list[_Motion]", scene: "PlanScene", grasp: Grasp | None,
                        placed: Obstacle | None = None, ignored: frozenset[str] = frozenset(),
-                       pose: bool = False, graze: frozenset[str] = frozenset()) -> "tuple[int, PlanFailure] | None":
+                       pose: bool = False, graze: frozenset[str] = frozenset(),
+                       slide: frozenset[str] = frozenset()) -> "tuple[int, PlanFailure] | None":
         """The first collision along consecutive ``motions``: the index of the motion it lies in and the
         failure, or None when they are free.
 
@@ -445,8 +473,11 @@ class MotionPlanner:
         tool, and its contacts with the obstacles in ``ignored`` (those it lies on or against where a
         lift-off starts or a vertical place ends) do not count, and with those in ``graze`` (those it
         touched at the pick, above the lift-off) only the detected sizes count, the held box's too: the
-        size margins alone would make it touch a neighbour until it rises past it, a real contact is the
-        box dragged along a wall. After release the box is an obstacle at its placed pose.
+        size margins alone would make it touch a neighbour until it rises past it. Of those, the ones in
+        ``slide`` (some it touches where it lies, at detected sizes) count only where it pushes deeper
+        into them than ``slide_depth_m``: it slides up along a wall or a neighbour it leans on, and is
+        never pushed into one or dragged into a new contact. After release the box is an obstacle at its
+        placed pose.
         """
         if not motions:
             return None
@@ -455,9 +486,11 @@ class MotionPlanner:
         path = [motions[0].q_end] * 2 if pose else [motions[0].q_start] + [m.q_end for m in motions]
         contact = self.checker.check_path(np.array(path), obstacles, held, ignored=ignored | graze)
         if contact is None and held and graze:
-            grazed = [ob for ob in scene.detected if ob.name in graze]
             detected_held = (grasp.tool_T_box, grasp.size_m - self.config.grasp.size_margin_m)
-            contact = self.checker.check_path(np.array(path), grazed, detected_held)
+            found = [self.checker.check_path(np.array(path), grazed, detected_held, depth_m=depth)
+                     for names, depth in ((graze - slide, 0.0), (graze & slide, self.config.slide_depth_m))
+                     if (grazed := [ob for ob in scene.detected if ob.name in names])]
+            contact = min((c for c in found if c is not None), key=lambda c: c.fraction, default=None)
         if contact is None:
             return None
         index = min(int(contact.fraction * len(motions)), len(motions) - 1)
@@ -467,15 +500,15 @@ class MotionPlanner:
 
     def _add_lines(self, chain: list, scene: "PlanScene", lines: list, grasp: Grasp | None = None,
                    placed: Obstacle | None = None, ignored: frozenset[str] = frozenset(),
-                   graze: frozenset[str] = frozenset()) -> PlanFailure | None:
+                   graze: frozenset[str] = frozenset(), slide: frozenset[str] = frozenset()) -> PlanFailure | None:
         """Append straight TCP lines ``(name, world_T_goal, holding, slow)`` to ``chain``, checked together.
 
         Lines near contact (``slow``) follow the TCP line within ``line_tolerance_m`` (``linear.py``). The
         others start as one joint line each, one stop, the check covering the arc it sweeps; where a piece
         collides it is split at the TCP line's midpoint, at most ``line_splits`` times over, which brings
         it 4 times closer to the line each time: pieces only where a wall is near. A line whose goal the
-        TCP already holds (a zero-length lift or lower) is left out. ``placed``, ``ignored`` and ``graze``
-        are ``_check``'s.
+        TCP already holds (a zero-length lift or lower) is left out. ``placed``, ``ignored``, ``graze`` and
+        ``slide`` are ``_first_contact``'s.
         """
         motions, depths, q = [], [], chain[-1].q_end
         for name, world_T_goal, holding, slow in lines:
@@ -490,7 +523,7 @@ class MotionPlanner:
                 depths.append(None if slow else 0)
                 q = q_next
         while True:
-            found = self._first_contact(motions, scene, grasp, placed, ignored, graze=graze)
+            found = self._first_contact(motions, scene, grasp, placed, ignored, graze=graze, slide=slide)
             if found is None:
                 chain.extend(motions)
                 return None

@@ -5,11 +5,12 @@ cannot know are settled here from the other boxes of the same frame, because in 
 hides a box is usually another box that was found too:
 
 1. *A top partly under another box.* A side of the top that ends at an occluder (``open_sides``, not the
-   image border) is moved under the higher boxes whose top comes within ``occluder_gap_m`` of it, by
-   ``under_occluder_fraction`` of the way to the occluder's far side. Without it the box would not reach
-   under the box lying on it at all, and the Movement Block between them would be lost. A taller box
-   standing beside the top hides its side just as well, and the two cannot be told apart from one view,
-   hence the small fraction (see its docstring).
+   image border) is moved to the higher boxes the camera sees just beyond it (the line of sight past
+   the side crosses their top): to the occluder's near side, and when the occluder's estimated bottom
+   is at this top (it rests on this box), ``under_occluder_fraction`` of the way on to its far side.
+   Without it the box would not reach under the box lying on it at all, and the Movement Block between
+   them would be lost. A taller box standing beside the top hides its side just as well; the
+   occluder's own bottom is what tells the two apart, and only as well as that estimate goes.
 2. *The bottom of a box standing on other boxes.* When the height was not seen (no side face down to the
    support), the box rests on the highest lower top whose footprint overlaps its own by at least
    ``min_support_overlap_m2`` and ``min_support_fraction`` of it, at least ``min_height_m`` below its top
@@ -31,6 +32,7 @@ import numpy as np
 from .cuboid_fit import Cuboid
 
 _SQUARE = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], float)
+_EDGE_SAMPLES = 9  # points along an open side whose view is tested for an occluder
 
 
 @dataclass(frozen=True)
@@ -38,13 +40,15 @@ class HiddenExtentConfig:
     """Rules of hidden-extent completion; lengths in metres."""
 
     occluder_gap_m: float = 0.01
-    """A higher box whose footprint comes this close to an open side of a top is what hides it."""
-    under_occluder_fraction: float = 0.15
-    """An occluded side is moved this fraction of the way to the occluder's far side. A box hidden under
-    another mostly reaches that far side, a box beside a taller one not at all; on simulated piles
-    (seeds 5000-5029, not the benchmark's) a small move enough for the MB edge gave the best precedence
-    F1 (0.675 against 0.60-0.62 for no move or the full way, also when the full move was kept for
-    occluders whose own estimated bottom is at this top)."""
+    """A higher box whose top the camera sees this close beyond an open side of a top is what hides it."""
+    under_occluder_fraction: float = 0.3
+    """An occluded side first reaches the occluder's near side: the strip between is the perspective
+    shadow of the higher top. When the occluder's own estimated bottom is at this top (it rests on this
+    box) the side goes on this fraction of the way to the occluder's far side; when the occluder stands
+    lower (beside this box, on the table or another box) it stops there. On development piles (seeds
+    5000-5059, colour) precedence F1 was 0.779 with the former rule (0.15 of the way under every
+    occluder found within 1 cm in top view), 0.825 / 0.828 / 0.821 with 0.5 / 0.3 / 0.7 of the way
+    under resting occluders only, and 0.819 with the full way."""
     level_tolerance_m: float = 0.006
     """Tops less than this below a box's top are at its level: beside it, not under it."""
     min_support_overlap_m2: float = 4e-4
@@ -60,9 +64,14 @@ class HiddenExtentConfig:
     thin (``CuboidConfig.min_height_m``); it is a lower neighbour whose hidden side reached under it."""
 
 
-def complete_hidden_extents(boxes: list[Cuboid], config: HiddenExtentConfig = HiddenExtentConfig()) -> list[Cuboid]:
-    """``boxes`` with occluded sides extended and unseen bottoms put on the boxes under them."""
-    boxes = [_extend_under_occluders(i, boxes, config) for i in range(len(boxes))]
+def complete_hidden_extents(boxes: list[Cuboid], camera_position,
+                            config: HiddenExtentConfig = HiddenExtentConfig()) -> list[Cuboid]:
+    """``boxes`` with occluded sides extended and unseen bottoms put on the boxes under them.
+
+    ``camera_position``: ``(3,)`` world position of the camera that saw them (m).
+    """
+    camera_position = np.asarray(camera_position, float)
+    boxes = [_extend_under_occluders(i, boxes, camera_position, config) for i in range(len(boxes))]
     return [_rest_on_boxes_below(i, boxes, config) for i in range(len(boxes))]
 
 
@@ -83,7 +92,8 @@ def _top_height_at(box: Cuboid, xy: np.ndarray) -> float:
     return float(centre[2] - (normal[:2] @ (xy - centre[:2])) / max(normal[2], 1e-6))
 
 
-def _extend_under_occluders(i: int, boxes: list[Cuboid], config: HiddenExtentConfig) -> Cuboid:
+def _extend_under_occluders(i: int, boxes: list[Cuboid], camera_position: np.ndarray,
+                            config: HiddenExtentConfig) -> Cuboid:
     """Box i with each open, unclipped side of its top moved under the higher boxes that hide it."""
     box = boxes[i]
     if box.truncated or not box.open_sides.any():
@@ -94,19 +104,34 @@ def _extend_under_occluders(i: int, boxes: list[Cuboid], config: HiddenExtentCon
         direction = world_T_box[:3, axis] * (2 * side - 1)
         across = world_T_box[:3, 1 - axis] * box.size[1 - axis] / 2
         edge = top + direction * box.size[axis] / 2
-        strip = np.array([edge - across, edge + across, edge + across + direction * config.occluder_gap_m,
-                          edge - across + direction * config.occluder_gap_m])[:, :2].astype(np.float32)
-        reach = 0.0
+        beyond = edge + direction * config.occluder_gap_m + np.linspace(-1, 1, _EDGE_SAMPLES)[:, None] * across
+        grow = 0.0
         for k, other in enumerate(boxes):
             if k == i or _top_centre(other)[2] <= top[2] + config.level_tolerance_m:
                 continue
-            area, _ = cv2.intersectConvexConvex(strip, _footprint(other))
-            if area > 0:
-                reach = max(reach, float(np.max((_footprint(other) - edge[:2]) @ direction[:2])))
-        grow = config.under_occluder_fraction * reach
+            if not _hides(other, beyond, camera_position, config.occluder_gap_m):
+                continue
+            along = (_footprint(other) - edge[:2]) @ direction[:2]
+            near, far = max(float(along.min()), 0.0), max(float(along.max()), 0.0)
+            bottom = _top_centre(other)[2] - other.size[2] * other.world_T_box[2, 2]
+            rests = abs(bottom - top[2]) <= config.level_tolerance_m
+            grow = max(grow, near + (config.under_occluder_fraction * (far - near) if rests else 0.0))
         size[axis] += grow
         world_T_box[:3, 3] += direction * grow / 2
     return dataclasses.replace(box, size=size, world_T_box=world_T_box)
+
+
+def _hides(box: Cuboid, points: np.ndarray, camera_position: np.ndarray, margin_m: float) -> bool:
+    """Whether the camera's view of any of ``points`` ``(m, 3)`` passes through ``box``'s top.
+
+    Each line of sight is cut at the height of the top's centre; the top's footprint is grown by
+    ``margin_m`` for estimation error.
+    """
+    height = _top_centre(box)[2]
+    scale = (camera_position[2] - height) / (camera_position[2] - points[:, 2])
+    crossing = camera_position[:2] + (points[:, :2] - camera_position[:2]) * scale[:, None]
+    local = (crossing - _top_centre(box)[:2]) @ box.world_T_box[:2, :2]
+    return bool(np.any(np.all(np.abs(local) <= box.size[:2] / 2 + margin_m, axis=1)))
 
 
 def _rest_on_boxes_below(i: int, boxes: list[Cuboid], config: HiddenExtentConfig) -> Cuboid:

@@ -96,12 +96,13 @@ def score_source_scene(seed: int, look: str, noise: bool, n_boxes: int) -> dict:
                "free_top": free[matched[found]].tolist(), "true_sizes_m": true_sizes[matched[found]].tolist(),
                "true_world_T_box": true_poses[matched[found]].reshape(-1, 16).tolist(),
                "sizes_m": sizes[found].tolist(), "world_T_box": poses[found].reshape(-1, 16).tolist()}
-    tp, fp, fn = scoring.precedence_counts(true_sizes, true_poses, sizes, poses, matched, frame.support_z, relevant)
+    edges = scoring.precedence_counts(true_sizes, true_poses, sizes, poses, matched, frame.support_z, relevant)
     return {"seed": seed, "status": result.status, "boxes": len(true_sizes), "free_tops": int(free.sum()),
             "recalled": int(np.isin(np.flatnonzero(free), matched).sum()), "detections": int((~truncated).sum()),
             "correct": int(((matched >= 0) & ~truncated).sum()), "truncated": int(truncated.sum()),
             "seen_size_errors_m": seen_errors, "estimated_size_errors_m": estimated_errors, "yaw_errors_deg": yaw,
-            "tilt_errors_deg": tilt, "edges_tp_fp_fn": [tp, fp, fn], "cpu_ms": cpu_ms, "wall_ms": wall_ms,
+            "tilt_errors_deg": tilt, "edges_tp_fp_fn": np.sum(list(edges.values()), axis=0).tolist(),
+            "edges_tp_fp_fn_by_kind": edges, "cpu_ms": cpu_ms, "wall_ms": wall_ms,
             "packing": packing}
 
 
@@ -156,6 +157,11 @@ def score_container_scene(seed: int, look: str, noise: bool, n_boxes: int = 12) 
             "observed_within_1_unit": int(within[view.observed].sum()), "within_1_unit": int(within.sum())}
 
 
+def _f1(tp, fp, fn) -> float:
+    """F1 score of edge counts; 0 when there are no edges at all."""
+    return float(2 * tp / max(2 * tp + fp + fn, 1))
+
+
 def summarise(source: list[dict], container: list[dict]) -> dict:
     """The benchmark's headline figures over all scenes."""
     total = {key: sum(s[key] for s in source) for key in ("free_tops", "recalled", "detections", "correct")}
@@ -164,6 +170,8 @@ def summarise(source: list[dict], container: list[dict]) -> dict:
     yaw = np.concatenate([s["yaw_errors_deg"] for s in source] + [[]])
     tilt = np.concatenate([s["tilt_errors_deg"] for s in source] + [[]])
     tp, fp, fn = np.sum([s["edges_tp_fp_fn"] for s in source], axis=0)
+    by_kind = {kind: np.sum([s["edges_tp_fp_fn_by_kind"][kind] for s in source], axis=0).reshape(3)
+               for kind in scoring.EDGE_KINDS}
 
     def quantile(values, q):
         return float(np.quantile(values, q)) if len(values) else None
@@ -180,7 +188,9 @@ def summarise(source: list[dict], container: list[dict]) -> dict:
         "estimated_extents": int(len(estimated)), "seen_extents": int(len(seen)),
         "yaw_err_median_deg": quantile(yaw, 0.5), "yaw_err_p95_deg": quantile(yaw, 0.95),
         "tilt_err_median_deg": quantile(tilt, 0.5),
-        "precedence_f1": float(2 * tp / max(2 * tp + fp + fn, 1)), "precedence_tp_fp_fn": [int(tp), int(fp), int(fn)],
+        "precedence_f1": _f1(tp, fp, fn), "precedence_tp_fp_fn": [int(tp), int(fp), int(fn)],
+        "precedence_f1_by_kind": {kind: _f1(*counts) for kind, counts in by_kind.items()},
+        "precedence_tp_fp_fn_by_kind": {kind: counts.tolist() for kind, counts in by_kind.items()},
         "container_scenes": len(container),
         "heightmap_within_1_unit": sum(c["observed_within_1_unit"] for c in container)
         / max(sum(c["observed"] for c in container), 1),

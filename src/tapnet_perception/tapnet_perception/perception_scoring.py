@@ -21,7 +21,9 @@ Kept apart from the benchmark driver so that it needs no simulator: ground truth
   error is the angle between the detected X axis and that true axis, in the top plane, modulo 180 degrees
   (the rectangle's symmetry) and so at most 90.
 * Precedence edges are compared as (kind, blocker, blocked, blocked face's outward direction mapped to
-  the true box's axis and side), over the matched boxes.
+  the true box's axis and side), over the matched boxes, and counted by kind (``EDGE_KINDS``: MB, the
+  three access blocks, and the floor self-edges apart from ZAB), so that a summary shows which
+  relation the errors are in.
 """
 from __future__ import annotations
 
@@ -132,10 +134,20 @@ def edge_set(prec, poses, to_true, true_poses) -> set:
     return out
 
 
-def precedence_counts(true_sizes, true_poses, detected_sizes, detected_poses, matched, support_z,
-                      relevant, config: OrientedPrecedenceConfig = OrientedPrecedenceConfig()) -> tuple[int, int, int]:
-    """True positive, false positive and false negative edge counts of one scene.
+EDGE_KINDS = ("MB", "XAB", "YAB", "ZAB", "self")
+"""Kinds the precedence score is broken down by: the four of the paper, with ZAB's floor self-edges apart."""
 
+
+def edge_kind(edge: tuple) -> str:
+    """Kind of an ``edge_set`` tuple: its own kind, or "self" for a self-edge (blocker = blocked box)."""
+    return "self" if edge[1] == edge[2] else edge[0]
+
+
+def precedence_counts(true_sizes, true_poses, detected_sizes, detected_poses, matched, support_z,
+                      relevant, config: OrientedPrecedenceConfig = OrientedPrecedenceConfig()) -> dict:
+    """True positive, false positive and false negative edge counts of one scene, by kind.
+
+    Returns ``{kind: [tp, fp, fn]}`` over ``EDGE_KINDS``; the scene's totals are the sums.
     ``relevant`` ``(n,)`` bool: true boxes whose edges perception is expected to find (the seen ones).
     A detection that matches no true box makes its edges false positives.
     """
@@ -150,5 +162,10 @@ def precedence_counts(true_sizes, true_poses, detected_sizes, detected_poses, ma
         found = set()
     found = {e for e in found if e[1] >= len(true_sizes) or e[2] >= len(true_sizes)
              or (relevant[e[1]] and relevant[e[2]])}
-    tp = len(found & true_edges)
-    return tp, len(found) - tp, len(true_edges) - tp
+    counts = {}
+    for kind in EDGE_KINDS:
+        kind_found = {e for e in found if edge_kind(e) == kind}
+        kind_true = {e for e in true_edges if edge_kind(e) == kind}
+        tp = len(kind_found & kind_true)
+        counts[kind] = [tp, len(kind_found) - tp, len(kind_true) - tp]
+    return counts

@@ -127,9 +127,20 @@ def perceive_source(frame: RgbdFrame, config: SourcePerceptionConfig = SourcePer
         return SourcePerception(status="no_boxes", boxes=[], face_labels=labels)
     boxes = merge_split_tops(boxes, labels, pixels, frame.depth, frame.color, frame.K, camera_T_world, config.split_tops)
     boxes = [box for box in boxes if not _is_ledge(box, boxes, pairs, planes, config)]
-    boxes = complete_hidden_extents(boxes, config.hidden)
+    boxes = complete_hidden_extents(boxes, camera_position, config.hidden)
     status = "partial_view" if any(box.truncated for box in boxes) else "ok"
     return SourcePerception(status=status, boxes=boxes, face_labels=labels)
+
+
+def over_area(boxes: list, min_xy, max_xy) -> list:
+    """The detected ``boxes`` (``Cuboid``) centred over the rectangle ``min_xy``..``max_xy`` (world x, y).
+
+    A camera above the source also sees what lies around it: in the cell, the container's contents and
+    boxes that fell onto the table. None of those is the source's to pick, so the cell keeps its region of
+    interest; ``perceive_source`` itself knows no region (it runs on any frame).
+    """
+    lo, hi = np.asarray(min_xy, float), np.asarray(max_xy, float)
+    return [b for b in boxes if np.all(b.world_T_box[:2, 3] >= lo) and np.all(b.world_T_box[:2, 3] <= hi)]
 
 
 def _is_ledge(box, boxes, pairs: np.ndarray, planes, config: SourcePerceptionConfig) -> bool:

@@ -5,8 +5,10 @@ it. Segmentation cannot join them (they do not touch in the image) and each piec
 own: on the benchmark's noisy colour scenes these duplicates were most of the false detections. Two
 detected boxes are taken for pieces of one top when
 
-* their tops lie in one plane (normals within ``max_angle_deg``, the smaller top within ``max_offset_m``
-  of the larger's plane) and their sides are parallel (``max_yaw_deg``, modulo 90 degrees);
+* their tops lie in one plane (normals within ``max_angle_deg``, one top's seen centre within
+  ``max_offset_m`` of the other's plane: a piece's fitted normal can be a few degrees off, and over the
+  tens of centimetres between two pieces that alone moves the other piece out of its plane) and their
+  sides are parallel (``max_yaw_deg``, modulo 90 degrees);
 * their tops have the same colour (mean RGB within ``max_colour_distance``; a cue, not a rule about our
   boxes' looks: pieces of one face are lit alike, and the uniform cardboard look passes it trivially);
 * where the pieces touch, the pixels between them have their colour (the split came from the depth
@@ -41,7 +43,7 @@ class SplitTopConfig:
     max_angle_deg: float = 12.0
     """The tops' normals differ by less than this (the normal of a narrow strip is not precise) ..."""
     max_offset_m: float = 0.006
-    """... the smaller top's seen centre lies within this of the larger top's plane ..."""
+    """... one top's seen centre lies within this of the other top's plane ..."""
     max_yaw_deg: float = 8.0
     """... and their sides are parallel to within this (modulo 90 degrees)."""
     max_colour_distance: float = 40.0
@@ -104,13 +106,15 @@ def _top_centre(box: Cuboid) -> np.ndarray:
 
 
 def _alike(a: Cuboid, b: Cuboid, counts: np.ndarray, mean_colour: np.ndarray, config: SplitTopConfig) -> bool:
-    """The cheap tests: one plane, parallel sides, one colour. The plane and the sides are those of the
-    piece with more pixels: a narrow strip's own normal and yaw are a few degrees off."""
+    """The cheap tests: one plane, parallel sides, one colour. The normal and the sides are those of the
+    piece with more pixels (a narrow strip's own normal and yaw are a few degrees off); the offset is
+    taken from whichever piece's plane the other's centre lies closer to (a larger piece's can be off too)."""
     main, other = (a, b) if counts[a.faces[0]] >= counts[b.faces[0]] else (b, a)
     normal = main.world_T_box[:3, 2]
     if float(normal @ other.world_T_box[:3, 2]) < np.cos(np.radians(config.max_angle_deg)):
         return False
-    if abs(float(normal @ (other.seen_top_centre - main.seen_top_centre))) > config.max_offset_m:
+    step = other.seen_top_centre - main.seen_top_centre
+    if min(abs(float(normal @ step)), abs(float(other.world_T_box[:3, 2] @ step))) > config.max_offset_m:
         return False
     x = main.world_T_box[:3, 0]
     parallel = max(abs(float(x @ other.world_T_box[:3, 0])), abs(float(x @ other.world_T_box[:3, 1])))

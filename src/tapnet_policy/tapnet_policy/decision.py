@@ -61,24 +61,56 @@ def sizes_in_units(sizes_m: np.ndarray, metres_per_unit: float) -> np.ndarray:
     return np.maximum(units, 1).astype(np.int64).reshape(-1, 3)
 
 
-def graspable_faces(prec: Precedence, world_T_boxes: np.ndarray) -> np.ndarray:
+@dataclass(frozen=True)
+class SourceArea:
+    """The source tray: its inner rectangle on the table and the world z of its wall tops (m)."""
+
+    min_xy: tuple[float, float]
+    max_xy: tuple[float, float]
+    wall_top_z: float
+    clearance_m: float = 0.04
+    """Room a suction cup needs in front of a face (``OrientedPrecedenceConfig.gripper_clearance_m``)."""
+
+    def walled(self, world_T_boxes: np.ndarray, sizes_m: np.ndarray) -> np.ndarray:
+        """``(n, 3, 2)`` bool: the face's centre is below the wall tops and the room in front of it is not
+        inside the tray (the face looks into a wall a cup cannot get between)."""
+        poses, half = np.asarray(world_T_boxes, float), np.asarray(sizes_m, float) / 2
+        out = np.zeros((len(poses), 3, 2), bool)
+        for axis in range(3):
+            for side, sign in ((0, -1.0), (1, 1.0)):
+                normal = poses[:, :3, axis] * sign  # (n, 3)
+                centre = poses[:, :3, 3] + normal * half[:, axis:axis + 1]
+                front = centre[:, :2] + normal[:, :2] * self.clearance_m
+                outside = np.any((front < self.min_xy) | (front > self.max_xy), axis=1)
+                out[:, axis, side] = outside & (centre[:, 2] < self.wall_top_z) & (np.abs(normal[:, 2]) < 0.5)
+        return out
+
+
+def graspable_faces(prec: Precedence, world_T_boxes: np.ndarray, sizes_m: np.ndarray | None = None,
+                    area: SourceArea | None = None) -> np.ndarray:
     """``(n, 3, 2)`` bool: face ``side`` (0 negative, 1 positive) of local axis ``a`` of box i is free of
-    blockers and does not face down (``MIN_FACE_NORMAL_Z``)."""
+    blockers, does not face down (``MIN_FACE_NORMAL_Z``) and, given the source ``area`` and the boxes'
+    ``sizes_m``, does not look into its walls."""
     free = ~prec.ab.any(axis=-1)  # blockers among the scene's boxes, which are all still in the source
     normal_z = np.asarray(world_T_boxes)[:, 2, :3]  # (n, 3) world z of each local axis
     upright = np.stack([-normal_z, normal_z], axis=-1) >= MIN_FACE_NORMAL_Z
-    return free & upright
+    faces = free & upright
+    if area is not None:
+        faces &= ~area.walled(world_T_boxes, sizes_m)
+    return faces
 
 
-def state_filter(faces: np.ndarray, excluded: np.ndarray, held: int | None) -> np.ndarray:
+def state_filter(faces: np.ndarray, excluded: np.ndarray, held: int | None, any_grasp: bool = False) -> np.ndarray:
     """``(6 n,)`` bool states a decision may use: a graspable face on the vertical axis, box not excluded;
-    with ``held`` only that box's ``HELD_STATES``."""
+    with ``held`` only that box's: its ``HELD_STATES`` (it stays on the cup), or with ``any_grasp`` every
+    state with a graspable face (it is put back and picked again)."""
     n = len(faces)
     axis = np.arange(N_STATES) // 2
     ok = faces[:, axis].any(axis=-1) & ~np.asarray(excluded, bool)[:, None]  # (n, 6)
     if held is not None:
+        keep = faces[held, axis].any(axis=-1) if any_grasp else np.isin(np.arange(N_STATES), HELD_STATES)
         ok[:] = False
-        ok[held, list(HELD_STATES)] = True
+        ok[held] = keep
     return ok.reshape(n * N_STATES)
 
 
@@ -153,3 +185,21 @@ def released(prec: Precedence, index: int) -> Precedence:
     mb[index], mb[:, index] = False, False
     ab[index], ab[..., index] = False, False
     return Precedence(mb=mb, ab=ab)
+
+
+def in_measured_frame(prec: Precedence, index: int, world_T_perceived: np.ndarray,
+                      world_T_measured: np.ndarray) -> Precedence:
+    """``prec`` with box ``index``'s blocked faces carried from its perceived frame to its measured one.
+
+    Re-measuring a box gives it a new frame (held_box.py: local Z along the grasp axis), so its local axes
+    are those of the perceived box permuted and maybe flipped; its access edges (``ab[index]``, by local
+    axis and side) must follow, or a regrasp would take a face that perception found blocked.
+    """
+    perceived, measured = np.asarray(world_T_perceived)[:3, :3], np.asarray(world_T_measured)[:3, :3]
+    alignment = perceived.T @ measured  # (perceived axis, measured axis) cosines
+    ab = prec.ab.copy()
+    for axis in range(3):
+        source = int(np.argmax(np.abs(alignment[:, axis])))
+        flipped = alignment[source, axis] < 0
+        ab[index, axis] = prec.ab[index, source, ::-1] if flipped else prec.ab[index, source]
+    return Precedence(mb=prec.mb.copy(), ab=ab)

@@ -39,16 +39,21 @@ def picked_pose(world_T_tip_pick: np.ndarray, world_T_tip_held: np.ndarray,
 
 
 def worth_measuring(ids, sizes_m, poses, uncertain, mb_edges, container_m, skip) -> list[int]:
-    """Ids of the boxes to pick and measure when the policy packs nothing: as perceived they fit the
-    container in no orientation (so the policy left them out) and an extent of theirs is uncertain,
-    nothing lies on them, they are not in ``skip``; highest top first (the likeliest to be free).
-    ``mb_edges`` are (src, dst) id pairs, ``container_m`` the container's inner size."""
+    """Ids of the boxes to pick and measure when the policy packs nothing: an extent of theirs is uncertain,
+    their certain extents alone fit the container in some orientation, nothing lies on them, they are not in
+    ``skip``; highest top first (the likeliest to be free). ``mb_edges`` are (src, dst) id pairs,
+    ``container_m`` the container's inner size.
+
+    Not only boxes too large for an empty container: a box whose guessed height is 0.3 m instead of 0.13 m
+    fits an empty container but not the room left in a part-filled one, and leaving it out closes that
+    container early (in the cell benchmark, most containers closed while a box that fitted was still in view).
+    """
     covered = {dst for _, dst in mb_edges}
     room = np.sort(np.asarray(container_m, float))
     chosen = []
     for box_id, size, pose, unsure in zip(ids, sizes_m, poses, uncertain):
-        fits = np.all(np.sort(np.asarray(size, float)) <= room)  # in some orientation
-        if box_id in covered or box_id in skip or fits or not np.any(unsure):
+        certain = np.where(unsure, 0.0, np.asarray(size, float))
+        if box_id in covered or box_id in skip or not np.any(unsure) or not np.all(np.sort(certain) <= room):
             continue
         axis, _ = up_face(pose)
         chosen.append((pose[2, 3] + abs(pose[2, axis]) * size[axis] / 2, int(box_id)))

@@ -258,6 +258,19 @@ class Scene(Workspace):
         hits = p.rayTestBatch(starts.tolist(), ends.tolist(), physicsClientId=self.client)
         return all(hit[0] == self.box_bodies[box_id] for hit in hits)
 
+    def first_contact(self, world_T_tip: np.ndarray, span_m: float) -> tuple[int, float]:
+        """(body, offset m) of the first thing a suction cup at ``world_T_tip`` (z into the face it grasps)
+        meets when it approaches along its axis from ``span_m`` before the planned contact to ``span_m``
+        beyond it; the offset is how far past the planned contact (negative: before). (-1, nan) for nothing.
+
+        This, not a match of perceived to true box geometry, is how the sim decides which box a plan takes:
+        a wrong hidden extent or two boxes perceived as one then take what the cup really touches.
+        """
+        tip, axis = np.asarray(world_T_tip)[:3, 3], np.asarray(world_T_tip)[:3, 2]
+        start, end = tip - span_m * axis, tip + span_m * axis
+        body, _, fraction, _, _ = p.rayTest(start.tolist(), end.tolist(), physicsClientId=self.client)[0]
+        return (body, (2.0 * fraction - 1.0) * span_m) if body >= 0 else (-1, float("nan"))
+
     def box_id_of_body(self, body: int) -> int:
         """Box id of pybullet body `body`, or -1 where it is not a box."""
         return self.box_bodies.index(body) if body in self.box_bodies else -1

@@ -113,7 +113,8 @@ class ExecutorNode(Node):
     def teleported(self, goal_handle):
         plan = goal_handle.request.plan
         self.feedback(goal_handle, "transfer", 0.5)
-        request = TeleportBox.Request(pick_pose=plan.box_pose, size=plan.box_size, place_pose=plan.placed_box_pose)
+        request = TeleportBox.Request(tip_pose=plan.pick_pose, pick_pose=plan.box_pose, size=plan.box_size,
+                                      place_pose=plan.placed_box_pose)
         reply = self.wait(self.teleport.call_async(request), "sim/teleport_box")
         self.feedback(goal_handle, "retreat", 1.0)
         placed = convert.pose_to_matrix(reply.placed_pose) if reply.success else None

@@ -17,6 +17,11 @@ from ..precedence import AB_KINDS, Edge, Precedence
 LATCHED = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 """Latched topics (scene, container state, cell state, ground truth): a late subscriber gets the last one."""
+EVENTS = QoSProfile(depth=50, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+                    durability=DurabilityPolicy.TRANSIENT_LOCAL)
+"""Event topics (the chosen picks): each message counts, so the writer keeps the recent ones until every
+reader has them (a history of one lets a quick second pick replace the first before a loaded recorder
+takes it), and a late subscriber gets those recent ones."""
 SENSOR = qos_profile_sensor_data
 """Camera images and camera info: best effort, shallow history."""
 RELIABLE_SENSOR = QoSProfile(depth=5, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,

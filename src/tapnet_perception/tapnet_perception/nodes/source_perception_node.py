@@ -19,7 +19,7 @@ from visualization_msgs.msg import MarkerArray
 from ..oriented_precedence import OrientedPrecedenceConfig, extract_oriented_precedence
 from ..precedence import edges
 from ..rgbd import RgbdFrame
-from ..source_perception import perceive_source
+from ..source_perception import over_area, perceive_source
 from .convert import LATCHED, image_qos, box_arrays, detected_box, edges_to_msgs, image_to_array, \
     pose_to_matrix, stamp_ns
 from .markers import box_markers
@@ -36,6 +36,8 @@ class SourcePerceptionNode(Node):
         self.support_z = self.declare_parameter("support_z", 0.75).value
         clearance = self.declare_parameter("gripper_clearance_m", OrientedPrecedenceConfig.gripper_clearance_m).value
         self.precedence_config = OrientedPrecedenceConfig(gripper_clearance_m=clearance)
+        self.area_min_xy = np.asarray(self.declare_parameter("area_min_xy", [-0.35, -0.74]).value, float)
+        self.area_max_xy = np.asarray(self.declare_parameter("area_max_xy", [0.35, -0.18]).value, float)
         self.sequence = 0
         camera_qos = image_qos(self.declare_parameter("image_qos", "sensor").value)
         self.frames: dict[str, dict[int, object]] = {"color": {}, "depth": {}, "info": {}}
@@ -67,8 +69,10 @@ class SourcePerceptionNode(Node):
                           K=np.array(info.k, float).reshape(3, 3), world_T_camera=self.world_T_camera,
                           support_z=self.support_z)
         result = perceive_source(frame)
-        self.get_logger().info(f"frame {stamp}: {result.status}, {len(result.boxes)} boxes")
-        boxes = [(i, b.size, b.world_T_box, b.uncertain) for i, b in enumerate(result.boxes)]
+        inside = over_area(result.boxes, self.area_min_xy, self.area_max_xy)
+        self.get_logger().info(f"frame {stamp}: {result.status}, {len(result.boxes)} boxes, "
+                               f"{len(result.boxes) - len(inside)} outside the source area")
+        boxes = [(i, b.size, b.world_T_box, b.uncertain) for i, b in enumerate(inside)]
         self.publish_scene(depth.header, boxes)
 
     def on_truth(self, msg: GroundTruth):

@@ -4,8 +4,9 @@
                 [--perception rgbd|truth] [--motion plan|teleport] [--soak N] [--fault kill-policy@P]
 
 Starts the sim, source and container perception, policy, motion executor, recorder and orchestrator nodes
-(each ``python -m <module> --ros-args --params-file config/cell.yaml -p ...``), restarts a node that dies,
-runs the episodes and writes under DIR: ``bag/`` (MCAP), ``episode_<k>.png``, ``logs/<node>.log`` and
+(each ``python -m <module> --ros-args --params-file config/cell.yaml -p ...``), restarts a node that dies
+(and gives up, stopping the cell, on one that crash-loops: ``RESTART_BURST`` exits within
+``RESTART_WINDOW_S``), runs the episodes and writes under DIR: ``bag/`` (MCAP), ``episode_<k>.png``, ``logs/<node>.log`` and
 ``summary.json`` (C, N_t, delta_N_t per episode and their means, the modes that ran, restarts, memory).
 ``--soak N`` runs N episodes and reports, for every node process (the orchestrator too), its resident memory
 after the first and the last episode and the growth between them (MB and %, target <= 10 %), and the crashes
@@ -21,6 +22,7 @@ import sys
 import threading
 import time
 from pathlib import Path
+from typing import Callable
 
 from ..policies import make_policy
 from ..settings import Target
@@ -38,6 +40,10 @@ NODES = {
 }
 """Node processes beside the orchestrator, in start order (the recorder stops last)."""
 ORCHESTRATOR = "tapnet_policy.nodes.orchestrator_node"
+RESTART_BURST, RESTART_WINDOW_S = 5, 60.0
+"""A node that exits this many times within this many seconds is failing at start (a bad parameter, a broken
+install): restarting it again would only hide that, so the cell stops and says which node and why (its log's
+last line). A node that dies now and then mid-run, as the fault test's policy does, is restarted."""
 SOAK_MAX_GROWTH_PCT = 10.0
 """Issue 7: a soak run may grow no node's resident memory by more than this, first to last episode."""
 IMAGE_TOPICS = [f"{c}_camera/{k}|sensor_msgs/msg/{t}|sensor" for c in ("source", "container")
@@ -92,6 +98,7 @@ class Graph:
         (out / "logs").mkdir(parents=True, exist_ok=True)
         self.procs: dict[str, subprocess.Popen] = {}
         self.restarts = {name: 0 for name in NODES}
+        self.exits: dict[str, list[float]] = {name: [] for name in NODES}
         self.stopping = False
 
     def argv(self, module: str, params: dict) -> list[str]:
@@ -113,15 +120,30 @@ class Graph:
         for name in NODES:
             self.start(name)
 
-    def supervise(self) -> None:
-        """Restart any node that exits while the cell runs (a crash or an injected fault)."""
+    def supervise(self, give_up: Callable[[str], None]) -> None:
+        """Restart any node that crashes while the cell runs (or is killed by an injected fault); on a crash
+        loop, or a node that shuts down cleanly, call ``give_up`` with the reason and restart nothing more."""
         while not self.stopping:
             for name, proc in list(self.procs.items()):
                 if proc.poll() is not None and not self.stopping:
+                    if proc.returncode == 0:  # shut down, not crashed: a Ctrl-C reaches every node of the group
+                        give_up(f"node {name} shut down (exit 0: interrupted or told to stop)")
+                        return
+                    now = time.monotonic()
+                    self.exits[name] = [t for t in self.exits[name] if now - t < RESTART_WINDOW_S] + [now]
+                    if len(self.exits[name]) >= RESTART_BURST:
+                        give_up(f"node {name} exited {RESTART_BURST} times within {RESTART_WINDOW_S:.0f} s "
+                                f"(last exit code {proc.returncode}): {self.last_log_line(name)}")
+                        return
                     self.restarts[name] += 1
                     print(f"tapnet-cell: {name} exited ({proc.returncode}); restarting", flush=True)
                     self.start(name)
             time.sleep(0.2)
+
+    def last_log_line(self, name: str) -> str:
+        """The last non-empty line of node ``name``'s log: for a crash, the exception."""
+        lines = [l for l in (self.out / "logs" / f"{name}.log").read_text(errors="replace").splitlines() if l.strip()]
+        return lines[-1].strip() if lines else "(empty log)"
 
     def memory_mb(self, others: dict[str, subprocess.Popen]) -> dict[str, float]:
         """Resident memory (MB) now of each node process and of ``others`` (name -> process)."""
@@ -163,7 +185,6 @@ def run(args) -> int:
     episodes = args.soak or args.episodes
     graph = Graph(args, out)
     graph.start_all()
-    threading.Thread(target=graph.supervise, daemon=True).start()
     kill_at = int(args.fault.split("@")[1]) if args.fault.startswith("kill-policy@") else None
     orchestrator_params = {"episodes": episodes, "seed": args.seed, "box_count": args.boxes, "generator": args.generator,
                            "stacked": args.layout == "stacked", "target": args.target, "out_dir": str(out),
@@ -175,6 +196,15 @@ def run(args) -> int:
     timer = threading.Timer(args.timeout, orchestrator.kill)
     timer.start()
     results, memory, error, placed, injected, interrupted = [], [], None, 0, 0, False
+    crash_loop = []
+
+    def give_up(reason: str) -> None:
+        crash_loop.append(reason)
+        print(f"tapnet-cell: error: {reason}; stopping the cell", file=sys.stderr, flush=True)
+        orchestrator.send_signal(signal.SIGINT)
+        threading.Timer(15.0, orchestrator.kill).start()  # in case it hangs on the dead node
+
+    threading.Thread(target=graph.supervise, args=(give_up,), daemon=True).start()
     try:
         for line in orchestrator.stdout:
             if not line.startswith("CELL_EVENT "):
@@ -207,6 +237,7 @@ def run(args) -> int:
         code = orchestrator.wait()
     timer.cancel()
     graph.stop()
+    error = crash_loop[0] if crash_loop and not interrupted else error
     summary = {"episodes": results, "C_mean": mean_of(results, "C"), "N_t_mean": mean_of(results, "N_t"),
                "delta_N_t_mean": mean_of(results, "delta_N_t"),
                "modes": {"perception": args.perception, "motion": args.motion, "policy": args.policy,

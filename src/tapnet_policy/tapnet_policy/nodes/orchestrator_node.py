@@ -7,8 +7,9 @@ A failed plan or execution is reported and the policy is asked for another box (
 policy that is down or restarting is waited for. With ``measure_held``, a chosen box with an uncertain
 extent is first shown held to the sim's measuring camera (``sim/present_held_box``, a shortcut for the
 executor lifting it there between pick and place), measured
-(``tapnet_perception.held_box``) and planned again with its measured size (``only_box_id``); when the
-policy packs nothing, a box that only its uncertain extent makes too large is picked and measured
+(``tapnet_perception.held_box``) and planned again with its measured size (``only_box_id``: as held, else
+put back and grasped by any free face, ``any_grasp``); when the
+policy packs nothing, a box that its uncertain extent may have kept out is picked and measured
 (``tapnet_policy.held_measure``). Each finished episode prints one ``CELL_EVENT {json}`` line
 and writes ``<out_dir>/episode_<k>.png``; its ``phase_s`` says where the episode's wall time went (reset,
 perceive, ask, measure, execute, capture, render; seconds).
@@ -175,21 +176,24 @@ class OrchestratorNode(Node):
         set_vector(request.measured_size, measured.size)
         request.measured_pose = matrix_to_pose(held_measure.picked_pose(world_T_tip_pick, world_T_tip_held,
                                                                          measured.world_T_box))
-        with self.phase("ask"):
-            reply = self.ask(sequence, set(), request)
-        if reply is None or reply.status != Response.OK:
-            return None, f"measure: box {box_id} measured {np.round(measured.size, 3).tolist()} m: " \
-                         f"{reply.message if reply else 'no answer'}"
-        return reply.plan, ""
+        # Placed as held first; else put back and picked again by another free face (most boxes that fit a
+        # part-filled container only fit it on their side).
+        for request.any_grasp in (False, True):
+            with self.phase("ask"):
+                reply = self.ask(sequence, set(), request)
+            if reply is not None and reply.status == Response.OK:
+                return reply.plan, ""
+        return None, f"measure: box {box_id} measured {np.round(measured.size, 3).tolist()} m: " \
+                     f"{reply.message if reply else 'no answer'}"
 
     @staticmethod
     def perceived(scene: SourceScene, box_id: int):
         """The scene's DetectedBox of id ``box_id``."""
         return next(b for b in scene.boxes if b.id == box_id)
 
-    def measure_too_large(self, scene: SourceScene, skip: set[int]):
-        """(plan, failures) for the first box that only its uncertain extent made too large and that,
-        measured, the policy can place; (None, failures) when there is none."""
+    def measure_uncertain(self, scene: SourceScene, skip: set[int]):
+        """(plan, failures) for the first box that its uncertain extent may have kept out and that, measured,
+        the policy can place; (None, failures) when there is none."""
         ids, sizes_m, poses = box_arrays(scene.boxes)
         mb = [(e.src, e.dst) for e in scene.edges if e.kind == held_measure.MB]
         container_m = np.asarray(self.container_size, float) * self.metres_per_unit
@@ -265,7 +269,7 @@ class OrchestratorNode(Node):
                 continue
             plan = reply.plan
             if reply.status == Response.NO_FEASIBLE_PLACEMENT and self.measure_held:
-                plan, measure_failures = self.measure_too_large(scene, excluded)
+                plan, measure_failures = self.measure_uncertain(scene, excluded)
                 failures += measure_failures
                 if plan is not None:
                     reply.status = Response.OK

@@ -22,7 +22,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from tapnet_interfaces.msg import EMS, CellState, PickPlan, SourceScene
 from tapnet_interfaces.srv import GetNextPick
-from tapnet_perception.nodes.convert import LATCHED, box_arrays, matrix_to_pose, pose_to_matrix, \
+from tapnet_perception.nodes.convert import EVENTS, LATCHED, box_arrays, matrix_to_pose, pose_to_matrix, \
     precedence_from_msgs, set_vector, vector
 from tapnet_perception.nodes.markers import box_markers
 from tapnet_perception.precedence import Precedence
@@ -69,6 +69,10 @@ class PolicyNode(Node):
         size = tuple(int(v) for v in self.declare_parameter("container_size_units", [100, 100, 100]).value)
         self.world_T_container = np.eye(4)
         self.world_T_container[:3, 3] = self.declare_parameter("container_min_corner", [-0.2, 0.32, 0.76]).value
+        self.source_area = decision.SourceArea(
+            tuple(self.declare_parameter("source_min_xy", [-0.35, -0.74]).value),
+            tuple(self.declare_parameter("source_max_xy", [0.35, -0.18]).value),
+            self.declare_parameter("source_wall_top_z", 1.0).value)
         torch.set_num_threads(self.declare_parameter("inference_threads", 1).value)
         self.policy = make_policy(spec, seed, target, source)
         self.env = TapEnv(EnvConfig(container_size=size, target=target))
@@ -76,7 +80,7 @@ class PolicyNode(Node):
         self.cell: CellState | None = None
         self.create_subscription(SourceScene, "source_scene", self.on_scene, LATCHED)
         self.create_subscription(CellState, "cell_state", self.on_cell_state, LATCHED)
-        self.marker_pub = self.create_publisher(MarkerArray, "chosen_pick/markers", LATCHED)
+        self.marker_pub = self.create_publisher(MarkerArray, "chosen_pick/markers", EVENTS)
         self.create_service(GetNextPick, "get_next_pick", self.on_get_next_pick)
         self.get_logger().info(f"policy {self.policy.name} ({target.value}) ready")
 
@@ -128,15 +132,18 @@ class PolicyNode(Node):
             return Response.INVALID_REQUEST, "the scene holds a box with a non-positive or non-finite size"
         if prec is None:
             return Response.INVALID_REQUEST, scene.error
-        if held is not None:
+        any_grasp = held is not None and request.any_grasp
+        if any_grasp:  # put back where it was: its neighbours still block what they blocked
+            prec = decision.in_measured_frame(prec, held, scene.poses[held], poses[held])
+        elif held is not None:
             prec = decision.released(prec, held)
         excluded = np.isin(ids, np.asarray(request.exclude_box_ids, dtype=np.int64))
-        faces = decision.graspable_faces(prec, poses)
+        faces = decision.graspable_faces(prec, poses, sizes_m, self.source_area)
         records = [(p.container_index, p.pick_index, p.packing_state, p.corner, p.extent) for p in cell.placements]
         try:
             decision.restore(self.env, decision.sizes_in_units(sizes_m, self.metres_per_unit), prec,
                              decision.placements_by_container(records, cell.open_container),
-                             decision.state_filter(faces, excluded, held))
+                             decision.state_filter(faces, excluded, held, any_grasp))
         except ValueError as error:
             return Response.INVALID_REQUEST, f"scene cannot be packed: {error}"
         chosen = decision.decide(self.env, self.policy, faces, poses)

@@ -179,16 +179,11 @@ class SimNode(LifecycleNode):
             response.success, response.message = False, "sim is not active"
             return response
         scene = self.cell.scene
-        truth, tops, candidates = self.source_candidates()
+        truth = scene.boxes()
         world_T_perceived = pose_to_matrix(request.pick_pose)
-        perceived_top = teleport.top_centre(world_T_perceived, vector(request.size))
-        box_id = teleport.nearest_box(tops, candidates, perceived_top)
+        box_id, why = self.box_under_cup(pose_to_matrix(request.tip_pose))
         if box_id < 0:
-            gap = min((float(np.linalg.norm(tops[i] - perceived_top)) for i in candidates), default=float("inf"))
-            response.success = False
-            response.message = (f"no source box at the pick pose: the nearest top-face centre is {gap:.3f} m from "
-                                f"the perceived one at {np.round(perceived_top, 3).tolist()} (limit "
-                                f"{teleport.MATCH_RADIUS_M} m)")
+            response.success, response.message = False, why
             return response
         target = teleport.teleport_target(truth[box_id].world_T_box, world_T_perceived,
                                           pose_to_matrix(request.place_pose), truth[box_id].size_m,
@@ -201,26 +196,31 @@ class SimNode(LifecycleNode):
         response.success, response.message, response.box_id = True, "teleported", box_id
         return response
 
-    def source_candidates(self) -> tuple[list, np.ndarray, list[int]]:
-        """Ground truth, each box's top-face centre (n, 3), and the ids still in the source."""
+    def box_under_cup(self, world_T_tip: np.ndarray) -> tuple[int, str]:
+        """(id, "") of the source box the suction cup at ``world_T_tip`` takes, or (-1, why)."""
         scene = self.cell.scene
-        truth = scene.boxes()
-        tops = np.array([teleport.top_centre(b.world_T_box, b.size_m) for b in truth]).reshape(-1, 3)
-        contents = scene.container_contents()[0]
-        return truth, tops, [b.box_id for b in truth if b.box_id not in self.shipped and b.box_id not in contents]
+        body, offset = scene.first_contact(world_T_tip, teleport.CUP_LOOKOUT_M)
+        box_id = scene.box_id_of_body(body)
+        where = f"the suction cup at {np.round(world_T_tip[:3, 3], 3).tolist()}"
+        if body < 0:
+            return -1, f"{where} meets nothing within {teleport.CUP_LOOKOUT_M} m of the planned contact"
+        what = f"box {box_id}" if box_id >= 0 else f"body {body} (not a box)"
+        if abs(offset) > teleport.CUP_REACH_M:
+            return -1, (f"{where} first meets {what} {abs(offset):.3f} m {'before' if offset < 0 else 'beyond'} "
+                        f"the planned contact (reach {teleport.CUP_REACH_M} m)")
+        if box_id < 0 or box_id in self.shipped or box_id in scene.container_contents()[0]:
+            return -1, f"{where} meets {what}, which is not a box in the source"
+        return box_id, ""
 
     def on_present_held_box(self, request, response):
         response.box_id = -1
         if not self.active:
             response.success, response.message = False, "sim is not active"
             return response
-        _, tops, candidates = self.source_candidates()
         world_T_tip = pose_to_matrix(request.tip_pose)
-        perceived_top = teleport.top_centre(pose_to_matrix(request.box_pose), vector(request.size))
-        box_id = teleport.nearest_box(tops, candidates, perceived_top)
+        box_id, why = self.box_under_cup(world_T_tip)
         if box_id < 0:
-            response.success = False
-            response.message = f"no source box has its top face near {np.round(perceived_top, 3).tolist()}"
+            response.success, response.message = False, why
             return response
         frame, held_tip = self.cell.show_held_box(box_id, world_T_tip, self.rng)
         rig = self.cell.cameras["held_box"]

@@ -13,8 +13,13 @@ from tapnet_sim.robot import JointTrajectory
 
 SOURCE, ELSEWHERE = -1, -2
 """Ground-truth locations besides a container index."""
-MATCH_RADIUS_M = 0.06
-"""A perceived box's top-face centre must lie this close to a simulator box's to be taken for it."""
+CUP_REACH_M = 0.05
+"""A plan's suction cup takes the first box it meets within this distance of the planned contact, either
+way along its axis (a perceived face is off by the error of a hidden extent, and a cup on a compliant
+bellows seals a little before or after where it was sent). Met earlier, it would have crashed into it."""
+CUP_LOOKOUT_M = 0.06
+"""How far before the planned contact the cup's straight final approach starts (the motion planner's
+``approach_distance_m``): what it meets there it would crash into; beyond the contact, the same distance."""
 STORAGE_ORIGIN_M = np.array([4.0, 0.0, 0.3])
 """Where boxes of swapped-out containers are kept, far outside every camera's view (world, m)."""
 
@@ -30,26 +35,6 @@ def snap_rotation(rotation: np.ndarray) -> np.ndarray:
     if np.linalg.det(out) < 0:
         out[:, 2] *= -1.0
     return out
-
-
-def top_centre(world_T_box: np.ndarray, size_m: np.ndarray) -> np.ndarray:
-    """(3,) centre of the box's highest face: what a camera above sees of a box for sure.
-
-    Matching by it rather than by the box centre keeps a perceived box whose hidden height is wrong
-    (an unseen bottom estimated too low moves the centre down by half the error) matched to its box.
-    """
-    half_up = float(np.abs(np.asarray(world_T_box)[2, :3]) @ (np.asarray(size_m, float) / 2))
-    return np.asarray(world_T_box)[:3, 3] + [0.0, 0.0, half_up]
-
-
-def nearest_box(centres: np.ndarray, candidates: list[int], position: np.ndarray) -> int:
-    """Id among ``candidates`` whose top centre ``centres[id]`` (3,) is nearest ``position``; -1 beyond
-    MATCH_RADIUS_M."""
-    if not candidates:
-        return -1
-    distances = [float(np.linalg.norm(centres[i] - position)) for i in candidates]
-    best = int(np.argmin(distances))
-    return candidates[best] if distances[best] <= MATCH_RADIUS_M else -1
 
 
 def teleport_target(world_T_sim: np.ndarray, world_T_perceived: np.ndarray, world_T_perceived_placed: np.ndarray,
