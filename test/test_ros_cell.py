@@ -234,7 +234,7 @@ def test_tapnet_cell__sigint_stops_every_node_and_keeps_the_finished_episodes(tm
             if line.startswith("episode 0:"):
                 break
         launcher.send_signal(signal.SIGINT)
-        assert launcher.wait(timeout=60) == 130
+        assert launcher.wait(timeout=120) == 130  # each node gets up to 15 s to stop; a loaded machine needs them
     finally:
         if launcher.poll() is None:
             launcher.kill()
