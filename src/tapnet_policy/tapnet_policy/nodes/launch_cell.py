@@ -270,6 +270,9 @@ def run(args) -> int:
 
 def main(argv=None) -> int:
     args = parse_args(sys.argv[1:] if argv is None else argv)
+    # A shell without job control starts background commands with SIGINT ignored, and Python then leaves
+    # it ignored: Ctrl-C (or `kill -INT`) must still stop the cell and write its summary.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     loopback.enter()
     return run(args)
 
