@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from tapnet_perception.boxes import N_STATES, oriented_axes
+from tapnet_perception.oriented_precedence import OrientedPrecedenceConfig
 from tapnet_perception.precedence import Precedence
 
 from .container import Placement
@@ -68,8 +69,8 @@ class SourceArea:
     min_xy: tuple[float, float]
     max_xy: tuple[float, float]
     wall_top_z: float
-    clearance_m: float = 0.04
-    """Room a suction cup needs in front of a face (``OrientedPrecedenceConfig.gripper_clearance_m``)."""
+    clearance_m: float = OrientedPrecedenceConfig.gripper_clearance_m
+    """Room a suction cup needs in front of a face: the depth of precedence's access volumes."""
 
     def walled(self, world_T_boxes: np.ndarray, sizes_m: np.ndarray) -> np.ndarray:
         """``(n, 3, 2)`` bool: the face's centre is below the wall tops and the room in front of it is not
