@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from tapnet_motion.bench import (REST_CHECK_S, REST_MOVE_M, ContainerMap, _wait_for_rest, main as bench_main,
-                                 pick_and_place)
+                                 pick_and_place, rests_in_slot)
 from tapnet_motion.cell import CellLayout
 from tapnet_motion.planner import MotionPlanner, PlanFailure, PlannerConfig, SceneBox
 from tapnet_sim.cell import Cell
@@ -87,17 +87,27 @@ def test_dbl_slot__needs_support_under_most_of_the_footprint(pillar_cells, expec
     container_map = ContainerMap(CellLayout())
     heights = np.full((100, 100), 0.2)
     heights[:pillar_cells, :pillar_cells] = 0.3  # a pillar the box would rest on: 1 % or 64 % of its footprint
-    slot = container_map.dbl_slot(heights, np.array([98, 98]), 0.05)
-    assert (slot is None) if expected_z is None else slot[2] == pytest.approx(expected_z)
+    slots = container_map.dbl_slots(heights, np.array([98, 98]), 0.05)
+    assert (len(slots) == 0) if expected_z is None else slots[0, 2] == pytest.approx(expected_z)
 
 
 def test_dbl_slot__needs_support_on_every_side_of_the_centre():
     container_map = ContainerMap(CellLayout())
     heights = np.full((100, 100), 0.3)
     heights[51:, 51:] = 0.2  # a support under 3 of the 4 quadrants, the centre cell included: 75 %
-    assert container_map.dbl_slot(heights, np.array([98, 98]), 0.05) is None
+    assert len(container_map.dbl_slots(heights, np.array([98, 98]), 0.05)) == 0
     heights[60:, 60:] = 0.3  # a support in the last quadrant too
-    assert container_map.dbl_slot(heights, np.array([98, 98]), 0.05)[2] == pytest.approx(0.3)
+    assert container_map.dbl_slots(heights, np.array([98, 98]), 0.05)[0, 2] == pytest.approx(0.3)
+
+
+def test_dbl_slots__lowest_first_then_far_side_then_left():
+    container_map = ContainerMap(CellLayout())
+    heights = np.full((100, 100), 0.1)
+    heights[:, :40] = 0.0  # a low floor on the near side: every slot there comes before those on the step
+    slots = container_map.dbl_slots(heights, np.array([20, 20]), 0.05)
+    assert np.all(np.diff(slots[:, 2]) >= 0) and slots[0, 2] == 0.0
+    floor = slots[slots[:, 2] == 0.0]
+    assert floor[0, 1] == floor[:, 1].max() and floor[0, 0] == floor[floor[:, 1] == floor[0, 1], 0].min()
 
 
 @pytest.mark.parametrize("tilt_deg, spread_m", [(0.0, 0.0), (5.0, 0.08 * np.sin(np.radians(5.0)))])
@@ -112,3 +122,29 @@ def test_heights__a_tilted_box_tops_its_cells_with_its_slope(tilt_deg, spread_m)
     heights = ContainerMap(layout).heights([SceneBox(0, world_T_box, np.full(3, 0.08))])
     under_face = heights[45:55, 45:55]  # the middle 4 cm of the face, clear of its edges and the gap around
     assert under_face.max() - under_face.min() == pytest.approx(spread_m / 2, abs=0.0015)
+
+
+@pytest.mark.parametrize("over_edge, rests", [(False, True), (True, False)])
+def test_rests_in_slot__a_box_over_its_support_s_edge_tips_and_the_trial_leaves_no_trace(over_edge, rests):
+    # A 16 x 12 x 8 cm box on the container floor as the support; a 16 x 16 x 8 cm box set on its top,
+    # centred over it or with its centre 4 cm beyond its edge (the height map's rule alone does not judge
+    # the second: it sees only the top under the slot).
+    config = SimConfig()
+    layout = CellLayout(**motion_layout_params(config))
+    planner = MotionPlanner(layout, PlannerConfig.for_tool(config.robot.cup_length_m))
+    with Cell(config, prefer_egl=False) as cell:
+        cell.scene.add_boxes_layout(np.array([[40, 30, 20], [40, 40, 20]]), np.array([[10, 10, 0], [70, 10, 0]]))
+        support = np.array(layout.world_T_container, dtype=float)
+        support[:3, 3] += [0.2, 0.2, 0.04]
+        cell.scene.move_box(0, support)
+        cell.scene.settle()
+        packed = set(cell.scene.container_contents()[0])
+        assert packed == {0}
+        box = truth(cell)[1]
+        before = [cell.scene.world_T_box(i) for i in range(2)]
+        state = 4  # local Z up, not turned: x along the box's 16 cm, y along its 16 cm
+        extent = np.asarray(box.size_m) + planner.config.grasp.size_margin_m
+        corner = np.array([0.2 - extent[0] / 2 + (0.12 if over_edge else 0.0), 0.2 - extent[1] / 2, 0.08])
+        assert rests_in_slot(cell, planner, box, state, 1, corner, extent, packed) is rests
+        for i in range(2):
+            np.testing.assert_allclose(cell.scene.world_T_box(i), before[i], atol=1e-9)

@@ -172,6 +172,34 @@ def test_plan_pick_place__box_against_a_source_wall_is_lifted_clear_of_it(planne
                                [0.0, escape_m, planner.config.lift_off_m], atol=1e-6)
 
 
+@pytest.mark.parametrize("over_y, bottom_z, blocks", [(-0.44, 0.93, True), (-0.39, 0.93, False),
+                                                     (-0.44, 0.79, False)])
+def test_overhanging__a_box_above_the_target_whose_top_view_covers_its_side(over_y, bottom_z, blocks):
+    # The target spans y -0.55..-0.45; the other box overlaps it by 4 cm or stays 1 cm off it, seen from
+    # above; its bottom above the target's centre (0.80) or below it (a neighbour leaning on it, no block).
+    from tapnet_motion.plan_scene import PlanScene
+
+    target = Obstacle("box 0", TARGET.world_T_box, TARGET.size_m)
+    other = Obstacle("box 1", translation(0.0, over_y, bottom_z + 0.02), np.array([0.12, 0.10, 0.04]))
+    scene = PlanScene([other], [other], target, target, 0.1)
+    assert scene.overhanging(scene.over_target(), 0.004) == ("box 1" if blocks else None)
+
+
+@pytest.mark.parametrize("offset_m, yaw_deg, depth_m, overlap", [(0.12, 0.0, 0.0, False), (0.09, 0.0, 0.004, True),
+                                                                 (0.09, 0.0, 0.02, False), (0.11, 45.0, 0.0, False),
+                                                                 (0.07, 45.0, 0.0, True)])
+def test_top_views_overlap__oriented_boxes_seen_from_above(offset_m, yaw_deg, depth_m, overlap):
+    # 10 cm cubes; the second moved along x (level) or along the diagonal and turned 45 degrees, where
+    # their axis-aligned bounding boxes overlap at 11 cm but the boxes are 3.5 cm apart.
+    from tapnet_motion.plan_scene import top_views_overlap
+
+    yaw = np.radians(yaw_deg)
+    world_T_b = translation(offset_m, offset_m if yaw_deg else 0.0, 0.0)
+    world_T_b[:2, :2] = [[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]]
+    a = Obstacle("a", np.eye(4), np.full(3, 0.1))
+    assert top_views_overlap(a, Obstacle("b", world_T_b, np.full(3, 0.1)), depth_m) is overlap
+
+
 @pytest.mark.parametrize("overlap_m, planned", [(0.0005, True), (0.0015, False)])
 def test_plan_pick_place__box_wedged_against_a_wall_slides_straight_up_it(planner, q_home, overlap_m, planned):
     # Flush with the source area's -y wall (y = -0.74) and with a taller neighbour on its +y side, each
@@ -191,24 +219,21 @@ def test_plan_pick_place__box_wedged_against_a_wall_slides_straight_up_it(planne
         assert "held box with" in plan.reason and "(lift)" in plan.reason
 
 
-@pytest.mark.parametrize("shift_m, planned", [(0.0, True), (0.01, False)])
-def test_plan_pick_place__lift_escapes_a_neighbour_leaning_on_the_side(planner, q_home, shift_m, planned):
+@pytest.mark.parametrize("shift_m", [0.0, 0.01])
+def test_plan_pick_place__lift_escapes_a_neighbour_leaning_on_the_side(planner, q_home, shift_m):
     # A slab tilted 30 degrees whose upper edge reaches over the target's +x side. Touching the target it
-    # leans on it, and the lift-off moves the box away from it (-x), from under it; 1 cm off, it only
-    # overhangs, and the box is not slid out from under it: a plain failure (the slab's bottom lies below
-    # the target's centre, so no movement block either).
+    # leans on it; 1 cm off, it only overhangs, and the straight lift meets it. Either way the lift-off
+    # moves the box away from it (-x), from under it (the slab's bottom lies below the target's centre:
+    # no movement block).
     tilt = np.radians(-30.0)
     leaning = translation(0.06 + 0.05 + 0.004 + shift_m, -0.5, 0.80)
     leaning[:3, :3] = [[np.cos(tilt), 0, np.sin(tilt)], [0, 1, 0], [-np.sin(tilt), 0, np.cos(tilt)]]
     plan = planner.plan_pick_place([TARGET, SceneBox(1, leaning, np.array([0.04, 0.10, 0.20]))], 0, 4, 1,
                                    SLOT_CORNER, SLOT_EXTENT, q_home)
-    assert isinstance(plan, PickPlacePlan) == planned, plan
-    if planned:
-        lift_off = next(seg for seg in plan.segments if seg.name == "lift")
-        world_T_tcp = np.asarray(planner.layout.world_T_base) @ planner.kin.fk(lift_off.q_end)
-        assert world_T_tcp[0, 3] < plan.world_T_tool_pick[0, 3] - 0.004
-    else:
-        assert "held box with box 1" in plan.reason and "(lift)" in plan.reason and not plan.infeasible
+    assert isinstance(plan, PickPlacePlan), plan
+    lift_off = next(seg for seg in plan.segments if seg.name == "lift")
+    world_T_tcp = np.asarray(planner.layout.world_T_base) @ planner.kin.fk(lift_off.q_end)
+    assert world_T_tcp[0, 3] < plan.world_T_tool_pick[0, 3] - 0.001
 
 
 @pytest.mark.parametrize("beyond_tip_m, hits", [(0.015, True), (0.021, False)])
@@ -219,3 +244,54 @@ def test_check_line__tool_reaches_to_the_cup_tip(planner, beyond_tip_m, hits):
     cube = Obstacle("cube", world_T_tcp @ translation(0.0, 0.0, beyond_tip_m), np.full(3, 0.04))
     contact = planner.checker.check_line(q, q, [cube])
     assert (contact is not None and contact.parts == ("tool", "cube")) if hits else contact is None
+
+
+def test_folded__arm_rises_to_its_home_shape_at_the_same_bearing_with_the_tool_still_down(planner, q_home):
+    # The top grasp of the target: folding keeps the pan and the last two wrists, so the tool still points
+    # down, high above the pick (upper arm up, forearm level).
+    plan = planner.plan_pick_place([TARGET], 0, 4, 1, SLOT_CORNER, SLOT_EXTENT, q_home)
+    q_pick = next(seg for seg in plan.segments if seg.name == "grasp").q_end
+    folded = planner._folded(q_pick)
+    np.testing.assert_array_equal(folded[[0, 4, 5]], q_pick[[0, 4, 5]])
+    base_T_pick, base_T_folded = planner.kin.fk(q_pick), planner.kin.fk(folded)
+    np.testing.assert_allclose(base_T_folded[:3, 2], base_T_pick[:3, 2], atol=1e-4)  # home_q to 4 decimals
+    assert base_T_folded[2, 3] > base_T_pick[2, 3] + 0.2
+
+
+def test_highest_ik__rises_to_within_its_tolerance_of_the_arm_s_reach(planner, q_home):
+    # Straight above the target the arm reaches some height below 2 m: the bisection returns a
+    # configuration at most 5 mm below the first height without IK.
+    from tapnet_motion.kinematics import IkFailure
+    from tapnet_motion.planner import _highest_ik
+
+    ik = lambda world_T, seed: planner.kin.ik(planner.base_T_world @ world_T, seed)
+    world_T_pick = plan_pick_tool(planner, q_home)
+    q = _highest_ik(ik, world_T_pick, world_T_pick[2, 3], 2.0, q_home)
+    assert not isinstance(q, IkFailure)
+    reached = (np.asarray(planner.layout.world_T_base) @ planner.kin.fk(q))[2, 3]
+    higher = world_T_pick.copy()
+    higher[2, 3] = reached + 0.005
+    assert isinstance(ik(higher, q), IkFailure)
+    assert reached > world_T_pick[2, 3] + 0.2
+
+
+def plan_pick_tool(planner, q_home) -> np.ndarray:
+    """The TCP pose of the target's top grasp, world frame."""
+    return planner.plan_pick_place([TARGET], 0, 4, 1, SLOT_CORNER, SLOT_EXTENT, q_home).world_T_tool_pick
+
+
+@pytest.mark.parametrize("tilt_deg, leans", [(-30.0, True), (0.0, False)])
+def test_leaning_over__a_slab_whose_upper_edge_reaches_over_the_target_s_top(tilt_deg, leans):
+    # The slab stands on the target's +x side: tilted 30 degrees its upper edge reaches 1.3 cm over the
+    # target's top (its lowest point is beside the target, below its centre: not over_target); upright,
+    # 2 mm off, nothing of it is over the target.
+    from tapnet_motion.plan_scene import PlanScene
+
+    tilt = np.radians(tilt_deg)
+    world_T_slab = translation(0.06 + 0.05 + 0.004 if tilt_deg else 0.06 + 0.02 + 0.002, -0.5, 0.80)
+    world_T_slab[:3, :3] = [[np.cos(tilt), 0, np.sin(tilt)], [0, 1, 0], [-np.sin(tilt), 0, np.cos(tilt)]]
+    target = Obstacle("box 0", TARGET.world_T_box, TARGET.size_m)
+    slab = Obstacle("box 1", world_T_slab, np.array([0.04, 0.10, 0.20]))
+    scene = PlanScene([slab], [slab], target, target, 0.1)
+    assert "box 1" not in scene.over_target()
+    assert scene.leaning_over(0.001) == ("box 1" if leans else None)

@@ -43,3 +43,24 @@ def test_robot__driving_the_arm_into_the_table_is_reported(cell):
     assert "table" in others
     assert all(c.max_penetration_m >= 0 for c in report.collisions)
     cell.robot.reset(home)
+
+
+def test_robot__wrists_track_a_fast_swing_because_frame_links_weigh_next_to_nothing(cell):
+    # The URDF's frame links (flange, tool0) have no inertial; pybullet would give each 1 kg and 1 kg m^2,
+    # and wrist 2 (28 N m) lagged degrees behind a planned move. A half-second 1.2 rad swing of the wrists
+    # and the pan, then rest: the arm follows within 20 mrad and ends within a milliradian.
+    import pybullet as p
+
+    for name in ("flange", "tool0"):
+        link = next(j for j, link_name in cell.robot.link_names.items() if link_name == name)
+        mass, _, inertia = p.getDynamicsInfo(cell.robot.body, link, physicsClientId=cell.client)[:3]
+        assert mass < 0.01 and max(inertia) < 1e-6
+    home = np.array(cell.config.robot.home_q_rad)
+    swung = home + [1.2, 0.0, 0.0, 1.2, 1.2, 1.2]
+    t = np.linspace(0.0, 0.5, 51)
+    s = (10 * (t / 0.5) ** 3 - 15 * (t / 0.5) ** 4 + 6 * (t / 0.5) ** 5)[:, None]  # smooth start and stop
+    trajectory = JointTrajectory(np.append(t, 0.7), np.vstack([home + s * (swung - home), swung]))
+    report = cell.robot.execute(trajectory)
+    assert report.max_tracking_error_rad < 0.02  # 0.87 rad behind at the end with pybullet's default inertia
+    np.testing.assert_allclose(report.final_q_rad, swung, atol=1e-3)
+    cell.robot.reset(home)

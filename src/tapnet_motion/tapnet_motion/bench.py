@@ -41,6 +41,7 @@ from pathlib import Path
 
 import numpy as np
 from scipy.ndimage import maximum_filter
+from tqdm import tqdm
 
 from .cell import CellLayout
 from .grasp import GraspFailure, container_axes, place_tool_pose, placed_box_poses, plan_grasp
@@ -80,6 +81,11 @@ row and column left out), so the centre of mass lies well inside the support's h
 SUPPORT_TOL_M = 0.0015
 """Cells this close below a slot's resting height count as supporting it, metres: supports in opposite
 quadrants differ by no more, so the box settles within about half a degree of level."""
+SLOT_TRIAL_S = 1.0
+"""A slot is tried in physics for this long (``rests_in_slot``), seconds: a tipping stack has moved
+centimetres by then."""
+SLOT_TRIALS, SLOT_SPACING_M = 6, 0.01
+"""Most slots tried in physics for one box, and how far apart (m, along any axis) the tried ones are."""
 SIZE_RANGE_M = (0.06, 0.16)
 """``--no-sim``: box extents are drawn uniformly from this range, metres."""
 _AXIS_UP = (np.array([[0, 0, 1], [0, 1, 0], [-1, 0, 0]], float),  # local X up
@@ -196,16 +202,16 @@ class ContainerMap:
             np.maximum(region, maximum_filter(cells, size=2 * GAP_UNITS + 1, mode="nearest"), out=region)
         return heights
 
-    def dbl_slot(self, heights: np.ndarray, footprint_units: np.ndarray, height_m: float):
-        """Deepest-bottom-left slot min corner ``(x, y, z)`` in metres (container frame) of a box with a
-        ``footprint_units`` (2,) footprint: among the windows where it rests stably (``SUPPORT_FRACTION``),
+    def dbl_slots(self, heights: np.ndarray, footprint_units: np.ndarray, height_m: float) -> np.ndarray:
+        """Slot min corners ``(n, 3)`` in metres (container frame) of a box with a ``footprint_units`` (2,)
+        footprint, deepest-bottom-left first: among the windows where it rests stably (``SUPPORT_FRACTION``),
         the lowest resting height, then the largest y (the container's far side from the robot, so the arm
-        never reaches over boxes already placed), then the smallest x; None where it fits nowhere below
+        never reaches over boxes already placed), then the smallest x; none where it fits nowhere below
         the rim."""
         fx, fy = int(footprint_units[0]) + 2 * GAP_UNITS, int(footprint_units[1]) + 2 * GAP_UNITS
         X, Y = heights.shape
         if fx > X or fy > Y:
-            return None
+            return np.zeros((0, 3))
         cells = np.lib.stride_tricks.sliding_window_view(heights, (fx, fy))  # (X - fx + 1, Y - fy + 1, fx, fy)
         rest = cells.max(axis=(2, 3))
         supported = cells >= rest[..., None, None] - SUPPORT_TOL_M
@@ -214,12 +220,10 @@ class ContainerMap:
                      for ys in (slice(0, cy), slice(cy + 1, fy))]
         stands = ((supported.mean(axis=(2, 3)) >= SUPPORT_FRACTION) & supported[:, :, cx, cy]
                   & np.logical_and.reduce(quadrants) & (rest + height_m <= self.layout.container_size_m[2]))
-        if not stands.any():
-            return None
-        z = float(rest[stands].min())
-        lowest = np.argwhere(stands & (rest <= z + 1e-9))
-        x, y = lowest[np.lexsort((lowest[:, 0], -lowest[:, 1]))[0]]
-        return np.array([(x + GAP_UNITS) * UNIT_M, (y + GAP_UNITS) * UNIT_M, z])
+        xy = np.argwhere(stands)
+        z = rest[stands]
+        order = np.lexsort((xy[:, 0], -xy[:, 1], np.round(z, 9)))
+        return np.column_stack([(xy[order] + GAP_UNITS) * UNIT_M, z[order]])
 
 
 def _top_z(box: SceneBox, xy: np.ndarray) -> np.ndarray:
@@ -241,7 +245,12 @@ def _upward_face(world_T_box: np.ndarray) -> tuple[int, int]:
 
 
 def _pick_task(rng, planner: MotionPlanner, cell, container_map: ContainerMap, skipped: set):
-    """A random pickable box and its DBL slot: ``(box id, state, side, min_corner_m, extent_m)`` or None."""
+    """A random pickable box and a DBL slot it rests in: ``(box id, truth, state, side, min_corner_m,
+    extent_m)`` or None.
+
+    The slots of both turns are tried lowest first (``dbl_slots``; at one height the randomly first turn
+    first), each in physics (``rests_in_slot``), at most ``SLOT_TRIALS`` of them ``SLOT_SPACING_M`` apart.
+    """
     scene, config = cell.scene, cell.config
     packed = set(scene.container_contents()[0])
     truth = [SceneBox(b.box_id, b.world_T_box, b.size_m) for b in scene.boxes()]
@@ -257,20 +266,55 @@ def _pick_task(rng, planner: MotionPlanner, cell, container_map: ContainerMap, s
         candidates.append((box, axis, side))
     for k in rng.permutation(len(candidates)):
         box, axis, side = candidates[k]
-        best = None
+        slots = []
         for turn in rng.permutation(2):
             state = 2 * axis + int(turn)
-            u, v, a = container_axes(state)
-            size = np.asarray(box.size_m) + planner.config.grasp.size_margin_m
-            extent = size[[u, v, a]]
-            slot = container_map.dbl_slot(heights, np.ceil(extent[:2] / UNIT_M), float(extent[2]))
-            if slot is not None and (best is None or slot[2] < best[1][2]):
-                best = (state, slot, extent)
-        if best is not None:
-            state, slot, extent = best
-            return box.id, truth, state, side, slot, extent
+            extent = (np.asarray(box.size_m) + planner.config.grasp.size_margin_m)[list(container_axes(state))]
+            slots += [(slot[2], len(slots), state, slot, extent)
+                      for slot in container_map.dbl_slots(heights, np.ceil(extent[:2] / UNIT_M), float(extent[2]))]
+        tried = []
+        for _, _, state, slot, extent in sorted(slots, key=lambda c: c[:2]):
+            if len(tried) == SLOT_TRIALS:
+                break
+            if any(np.abs(slot - other).max() < SLOT_SPACING_M for other in tried):
+                continue
+            tried.append(slot)
+            if rests_in_slot(cell, planner, box, state, side, slot, extent, packed):
+                return box.id, truth, state, side, slot, extent
         skipped.add(box.id)
     return None
+
+
+def rests_in_slot(cell, planner: MotionPlanner, box: SceneBox, state: int, side: int, min_corner_m, extent_m,
+                  packed: set) -> bool:
+    """Whether ``box``, let go in its slot where a plan would release it, comes to rest there
+    (``TOLERANCE_MM``, ``TOLERANCE_DEG``) within ``SLOT_TRIAL_S`` without moving a packed box as far.
+
+    A physics trial, undone afterwards: the height map's support rule sees only the top surface under the
+    slot, not whether the boxes below take the new load; a stack whose centre of mass ends up beyond its
+    own support tips (7 of the 8 placements beyond tolerance in 200 picks). The bench packs only where
+    the packing itself stands, so its figures are about the motion. A box the planner cannot grasp so
+    counts as resting: the planner reports why.
+    """
+    import pybullet as p
+
+    grasp = plan_grasp(box.world_T_box, box.size_m, state, side, planner.config.grasp)
+    if isinstance(grasp, GraspFailure):
+        return True
+    world_T_release = placed_box_poses(grasp, planner.layout.world_T_container, min_corner_m, extent_m,
+                                       planner.config.grasp)[0]
+    scene = cell.scene
+    saved = p.saveState(physicsClientId=cell.client)
+    try:
+        before = {i: scene.world_T_box(i) for i in packed}
+        scene.move_box(box.id, world_T_release)
+        scene.step(SLOT_TRIAL_S)
+        moves = [pose_error(scene.world_T_box(box.id), resting_pose(world_T_release, planner.config.grasp))]
+        moves += [pose_error(scene.world_T_box(i), world_T) for i, world_T in before.items()]
+    finally:
+        p.restoreState(saved, physicsClientId=cell.client)
+        p.removeState(saved, physicsClientId=cell.client)
+    return all(mm <= TOLERANCE_MM and deg <= TOLERANCE_DEG for mm, deg in moves)
 
 
 def pick_and_place(cell, planner: MotionPlanner, boxes: list[SceneBox], box_id: int, state: int, side: int,
@@ -361,9 +405,13 @@ def _wait_for_rest(cell) -> None:
         before = after
 
 
-def run_sim(picks: int, seed: int) -> dict:
-    """Plan and execute ``picks`` pick-and-places in simulated scenes; the summary, failure counts and a
-    record of every pick (``_pick_record``)."""
+def run_sim(picks: int, seed: int, first_scene: int = 0) -> dict:
+    """Plan and execute ``picks`` pick-and-places in simulated scenes from scene ``first_scene`` on; the
+    summary, failure counts and a record of every pick.
+
+    Scene ``s`` draws everything (boxes, picks, turns) from its own generator, seeded ``(seed, s)``, and
+    starts the arm at home, so any scene of a run replays alone: ``--first-scene s``.
+    """
     from tapnet_sim.cell import Cell
     from tapnet_sim.cli import generate_sizes
     from tapnet_sim.config import SimConfig
@@ -373,10 +421,11 @@ def run_sim(picks: int, seed: int) -> dict:
     layout = CellLayout(**motion_layout_params(config))
     planner = MotionPlanner(layout, PlannerConfig.for_tool(config.robot.cup_length_m))
     container_map = ContainerMap(layout)
-    rng = np.random.default_rng(seed)
     plan_ms, cpu_ms, cycle_s, errors_mm, errors_deg, failures, records = [], [], [], [], [], Counter(), []
-    attempts, successes, collisions, scenes, infeasible = 0, 0, 0, 0, 0
+    attempts, successes, collisions, scenes, infeasible = 0, 0, 0, first_scene, 0
+    progress = tqdm(total=picks, desc="picks", unit="pick")
     while attempts < picks:
+        rng = np.random.default_rng([seed, scenes])
         scenes += 1
         with Cell(config, prefer_egl=False) as cell:
             cell.scene.add_boxes_stacked(generate_sizes("rand", SCENE_BOXES, rng), rng)
@@ -389,6 +438,7 @@ def run_sim(picks: int, seed: int) -> dict:
                     break
                 box_id, truth, state, side, min_corner, extent = task
                 attempts += 1
+                progress.update()
                 plan, wall, cpu, hit, held = pick_and_place(cell, planner, truth, box_id, state, side, min_corner,
                                                             extent)
                 plan_ms.append(wall)
@@ -420,7 +470,9 @@ def run_sim(picks: int, seed: int) -> dict:
                     skipped.add(box_id)
                 else:
                     successes += 1
-    summary = {"mode": "executed in simulation", "picks": attempts, "scenes": scenes,
+                progress.set_postfix(scene=scenes - 1, success=successes, infeasible=infeasible)
+    progress.close()
+    summary = {"mode": "executed in simulation", "picks": attempts, "scenes": scenes - first_scene,
                "success_rate": successes / max(attempts, 1),
                "plan_success_rate": len(cycle_s) / max(attempts, 1), "infeasible": infeasible,
                "success_rate_feasible": successes / max(attempts - infeasible, 1),
@@ -432,16 +484,22 @@ def run_sim(picks: int, seed: int) -> dict:
 
 
 def placement_error(world_T_box: np.ndarray, plan: PickPlacePlan, planner: MotionPlanner) -> tuple[float, float]:
-    """Distance (mm) and angle (deg) of the box's resting pose from the planned one.
+    """Distance (mm) and angle (deg) of the box's resting pose from the planned one."""
+    return pose_error(world_T_box, resting_pose(plan.world_T_box_placed, planner.config.grasp))
 
-    The plan releases the box above its support (half the size margin and the release clearance); the
-    planned resting pose is the planned release pose lowered by that drop.
-    """
-    grasp_config = planner.config.grasp
-    planned = plan.world_T_box_placed.copy()
-    planned[2, 3] -= grasp_config.size_margin_m / 2 + grasp_config.release_clearance_m
-    distance_mm = 1e3 * float(np.linalg.norm(world_T_box[:3, 3] - planned[:3, 3]))
-    relative = planned[:3, :3].T @ world_T_box[:3, :3]
+
+def resting_pose(world_T_release: np.ndarray, grasp_config) -> np.ndarray:
+    """Where a box released at ``world_T_release`` rests: a plan releases it above its support (half the
+    size margin and the release clearance), and it drops by that."""
+    world_T_rest = world_T_release.copy()
+    world_T_rest[2, 3] -= grasp_config.size_margin_m / 2 + grasp_config.release_clearance_m
+    return world_T_rest
+
+
+def pose_error(world_T_a: np.ndarray, world_T_b: np.ndarray) -> tuple[float, float]:
+    """Distance (mm) and angle (deg) between two poses."""
+    distance_mm = 1e3 * float(np.linalg.norm(world_T_a[:3, 3] - world_T_b[:3, 3]))
+    relative = world_T_b[:3, :3].T @ world_T_a[:3, :3]
     angle_deg = float(np.degrees(np.arccos(np.clip((np.trace(relative) - 1) / 2, -1.0, 1.0))))
     return distance_mm, angle_deg
 
@@ -470,11 +528,14 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--picks", type=int, default=200, help="pick-and-place attempts")
     parser.add_argument("--seed", type=int, default=0, help="random seed of the scenes")
+    parser.add_argument("--first-scene", type=int, default=0,
+                        help="in simulation: start at this scene (each scene replays alone)")
     parser.add_argument("--no-sim", action="store_true", help="plan only, over random uncluttered scenes")
     parser.add_argument("--clutter", type=int, default=3, help="--no-sim: other boxes on the source area")
     parser.add_argument("--out", type=Path, required=True, help="JSON file to write")
     args = parser.parse_args(argv)
-    report = run_planning(args.picks, args.seed, args.clutter) if args.no_sim else run_sim(args.picks, args.seed)
+    report = run_planning(args.picks, args.seed, args.clutter) if args.no_sim else run_sim(args.picks, args.seed,
+                                                                                            args.first_scene)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(report, indent=2))
     print(json.dumps(report["summary"]))

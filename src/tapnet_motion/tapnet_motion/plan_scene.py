@@ -52,6 +52,30 @@ class PlanScene:
         centre_z = self.target.world_T_box[2, 3]
         return frozenset(ob.name for ob in self.obstacles if bottom_z(ob.world_T_box, ob.size_m) > centre_z)
 
+    def overhanging(self, over: frozenset[str], depth_m: float) -> str | None:
+        """The first of the obstacles ``over`` (lying over the target) whose top view overlaps the target's
+        by more than ``depth_m`` at detected sizes, or None: the paper's movement block, which holds the
+        target down whatever the straight lift out of the pile meets first (a wall a millimetre away)."""
+        target = Obstacle(self.target.name, self.target.world_T_box, self.target.size_m)
+        return next((ob.name for ob in self.detected if ob.name in over and top_views_overlap(ob, target, depth_m)),
+                    None)
+
+    def leaning_over(self, depth_m: float) -> str | None:
+        """The first box with part of it over the target's top view (shrunk by ``depth_m``) and all of that
+        part above the target's centre, or None: a box leaning on the target's side with its upper edge
+        over the target's top. Its lowest point lies beside the target, below its centre, so it is not one
+        of ``over_target``; the target rising straight up meets it all the same."""
+        target = self.target
+        centre_z = target.world_T_box[2, 3]
+        for ob in self.detected:
+            if not ob.name.startswith("box ") or not top_views_overlap(ob, target, depth_m):
+                continue
+            points = box_points(ob)
+            inside = within_top_view(target, points[:, :2], depth_m)
+            if inside.any() and points[inside, 2].min() > centre_z:
+                return ob.name
+        return None
+
     def clear_z_near(self, xy: np.ndarray, extra_m: float) -> float:
         """Highest top of the obstacles (target included) whose footprint comes within ``reach_m`` of
         ``xy`` (2,), plus ``extra_m``: where a held box or the tool passes over them, world z."""
@@ -78,6 +102,52 @@ def away_from(ob: Obstacle, point: np.ndarray) -> np.ndarray:
     R, half = ob.world_T_box[:3, :3], np.asarray(ob.size_m) / 2.0
     local = R.T @ (point - ob.world_T_box[:3, 3])
     return R @ (local - np.clip(local, -half, half))
+
+
+def top_view(ob: Obstacle) -> np.ndarray:
+    """``(8, 2)`` horizontal positions of an obstacle's corners, whose convex hull is its top view."""
+    signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
+    corners = ob.world_T_box[:3, 3] + (signs * (np.asarray(ob.size_m) / 2.0)) @ ob.world_T_box[:3, :3].T
+    return corners[:, :2]
+
+
+def box_points(ob: Obstacle, per_axis: int = 9) -> np.ndarray:
+    """``(per_axis ** 3, 3)`` points on a grid through an obstacle's volume, corners included, world frame."""
+    steps = np.linspace(-0.5, 0.5, per_axis)
+    grid = np.stack(np.meshgrid(steps, steps, steps, indexing="ij"), -1).reshape(-1, 3) * np.asarray(ob.size_m)
+    return ob.world_T_box[:3, 3] + grid @ ob.world_T_box[:3, :3].T
+
+
+def within_top_view(ob: Obstacle, xy: np.ndarray, inset_m: float = 0.0) -> np.ndarray:
+    """Which horizontal points ``xy`` (n, 2) lie in an obstacle's top view shrunk by ``inset_m``: the top
+    view is where its slabs across the normals of its axes' horizontal parts meet (its edges')."""
+    corners = top_view(ob)
+    inside = np.ones(len(xy), bool)
+    for k in range(3):
+        axis = np.array([-ob.world_T_box[1, k], ob.world_T_box[0, k]])
+        norm = np.linalg.norm(axis)
+        if norm < 1e-9:
+            continue
+        span, along = corners @ (axis / norm), xy @ (axis / norm)
+        inside &= (along > span.min() + inset_m) & (along < span.max() - inset_m)
+    return inside
+
+
+def top_views_overlap(a: Obstacle, b: Obstacle, depth_m: float = 0.0) -> bool:
+    """Whether the top views of two oriented boxes overlap by more than ``depth_m`` across every
+    direction that could separate them. Each edge of a top view is a box edge seen from above, so the
+    normals of the box axes' horizontal parts (three a box, tilted or not) are all the separating axes."""
+    pa, pb = top_view(a), top_view(b)
+    for R in (a.world_T_box[:3, :3], b.world_T_box[:3, :3]):
+        for k in range(3):
+            axis = np.array([-R[1, k], R[0, k]])
+            norm = np.linalg.norm(axis)
+            if norm < 1e-9:  # a vertical box axis: its edges are points from above
+                continue
+            ra, rb = pa @ (axis / norm), pb @ (axis / norm)
+            if min(ra.max(), rb.max()) - max(ra.min(), rb.min()) <= depth_m:
+                return False
+    return True
 
 
 def footprint(ob: Obstacle) -> tuple[np.ndarray, np.ndarray]:

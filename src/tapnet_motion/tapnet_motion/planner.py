@@ -262,9 +262,10 @@ class MotionPlanner:
         for world_T_box_placed, world_T_place, place_zs in keys.places:
             level = max(keys.pick_z, place_zs[0])
             if level not in pick_tops:
-                lowest = keys.world_T_pick[2, 3] + self.config.approach_distance_m  # out of reach of a high pile:
-                heights = (level, keys.pick_z, (keys.pick_z + lowest) / 2.0, lowest)  # rise as high as it reaches
-                pick_tops[level] = _first_ik(ik, keys.world_T_pick, heights, q_pick)
+                pick_tops[level] = _first_ik(ik, keys.world_T_pick, (level,), q_pick)
+                if isinstance(pick_tops[level], IkFailure):  # out of reach of a high pile: as high as it reaches
+                    lowest = keys.world_T_pick[2, 3] + self.config.approach_distance_m
+                    pick_tops[level] = _highest_ik(ik, keys.world_T_pick, lowest, keys.pick_z, q_pick)
             q_pick_top = pick_tops[level]
             if isinstance(q_pick_top, IkFailure):
                 return PlanFailure(f"no IK above the pick on branch {branch}: {q_pick_top.reason}")
@@ -334,13 +335,15 @@ class MotionPlanner:
         First straight up: ``lift_off_m`` (contacts with ``picked_from`` not counting), on to
         ``approach_distance_m`` and the safe level (contacts with ``picked_from`` counting between detected
         sizes). Where that collides and the box touched something beside it at the pick (a wall or a
-        neighbour it leans on), the lift-off also moves ``lift_escapes_m`` horizontally away from those
-        sides (the contacts at the pick behind the move and below the box do not count, those ahead of it
-        count between detected sizes), and the box rises straight
-        up from there to the safe level moved as far. Where that collides too, the box rises straight up
+        neighbour it leans on) or the straight lift met something beside it (one a millimetre away, which
+        the size margins and the line's tolerance reach), the lift-off also moves ``lift_escapes_m``
+        horizontally away from those sides (the contacts at the pick behind the move and below the box do
+        not count, those ahead of it count between detected sizes), and the box rises straight up from
+        there to the safe level moved as far. Where that collides too, the box rises straight up
         sliding along what it touches where it lies (``slide_depth_m``): wedged between a wall and a
         neighbour it cannot move away from either. The failure reported is the straight lift's: a box
-        lying over the target there makes it a movement block (infeasible).
+        lying over the target (met first or not, ``PlanScene.overhanging``), or, once every lift failed,
+        one leaning over its top (``PlanScene.leaning_over``) makes it a movement block (infeasible).
         """
         failure = self._lift_or_escape(chain, scene, grasp, world_T_pick_top, picked_from, over)
         if failure is None or failure.movement_block:
@@ -348,14 +351,14 @@ class MotionPlanner:
         detected = Obstacle(scene.target.name, scene.target.world_T_box, grasp.size_m - self.config.grasp.size_margin_m)
         slide = self.checker.touching(detected, scene.detected) & picked_from
         if not slide:
-            return failure
+            return _leaning_block(failure, scene, self.config.slide_depth_m)
         trial = list(chain)
         lift_off = min(self.config.lift_off_m, self.config.approach_distance_m)
         if self._lift_lines(trial, scene, grasp, np.zeros(3), lift_off, world_T_pick_top, picked_from, picked_from,
                             frozenset(), slide) is None:
             chain[:] = trial
             return None
-        return failure
+        return _leaning_block(failure, scene, self.config.slide_depth_m)
 
     def _lift_or_escape(self, chain: list, scene: "PlanScene", grasp: Grasp, world_T_pick_top: np.ndarray,
                         picked_from: frozenset[str], over: frozenset[str]) -> PlanFailure | None:
@@ -367,12 +370,21 @@ class MotionPlanner:
         if straight is None:
             chain[:] = trial
             return None
+        overhang = None if straight.movement_block else scene.overhanging(over, self.config.slide_depth_m)
+        if overhang is not None:
+            return PlanFailure(f"{overhang} lies over {scene.target.name} (movement block); the lift met "
+                               f"{straight.reason.removeprefix('collision of ')} first", infeasible=True,
+                               movement_block=True)
+        hit = _held_box_hit(straight)  # a wall or neighbour closer than the margins and the line's tolerance
+        beside = picked_from | ({hit} if hit else frozenset())
         sides = {ob.name: away_from(ob, scene.target.world_T_box[:3, 3])
-                 for ob in scene.obstacles if ob.name in picked_from}
-        side_pushes = [v for v in sides.values() if np.linalg.norm(v[:2]) > abs(v[2])]
+                 for ob in scene.obstacles if ob.name in beside}
+        # what the box leans on sideways, and what the lift met even where it lies lower (a wall's top edge)
+        side_pushes = [v for name, v in sides.items()
+                       if np.linalg.norm(v[:2]) > (1e-9 if name == hit else abs(v[2]))]
         if not side_pushes:
             return straight
-        away = np.sum([v / np.linalg.norm(v) for v in side_pushes], axis=0) * [1.0, 1.0, 0.0]
+        away = np.sum([v * [1.0, 1.0, 0.0] / np.linalg.norm(v[:2]) for v in side_pushes], axis=0)
         if np.linalg.norm(away) < 1e-6:
             return straight
         away /= np.linalg.norm(away)
@@ -414,7 +426,8 @@ class MotionPlanner:
         """Append a joint line ``q_a -> q_b`` away from contact; where it collides, go through via poses
         instead, for each of ``via_heights_m`` in turn: straight up from the start by that height, then on;
         through the start's TCP pose turned about the base axis halfway to the goal's bearing, at
-        ``via_radius_m`` from the axis and that height above the higher end; through both (first one free)."""
+        ``via_radius_m`` from the axis and that height above the higher end; through both (first one free);
+        last, raised to the home shape at the start's bearing and at the goal's (``_folded``)."""
         failure = self._check(chain, [_Motion(name, q_a, q_b, holding, False)], scene, grasp)
         if failure is None:
             return None
@@ -438,15 +451,30 @@ class MotionPlanner:
                 if not isinstance(q_via, IkFailure):
                     vias += [[q_via], ups + [q_via]] if ups else [[q_via]]
             for points in vias:
-                if not points:
-                    continue
-                path = [q_a] + points + [q_b]
-                trial = list(chain)
-                if self._check(trial, [_Motion(name, q0, q1, holding, False) for q0, q1 in zip(path, path[1:])],
-                               scene, grasp) is None:
-                    chain[:] = trial
+                if points and self._through(chain, name, [q_a] + points + [q_b], scene, holding, grasp):
                     return None
+        if self._through(chain, name, [q_a, self._folded(q_a), self._folded(q_b), q_b], scene, holding, grasp):
+            return None
         return failure
+
+    def _through(self, chain: list, name: str, path: list, scene: "PlanScene", holding: bool,
+                 grasp: Grasp | None) -> bool:
+        """Append the joint lines along ``path`` (joint vectors) to ``chain`` when they are free."""
+        trial = list(chain)
+        if self._check(trial, [_Motion(name, q0, q1, holding, False) for q0, q1 in zip(path, path[1:])],
+                       scene, grasp) is None:
+            chain[:] = trial
+            return True
+        return False
+
+    def _folded(self, q: np.ndarray) -> np.ndarray:
+        """``q`` with the shoulder lift, elbow and first wrist of the home pose: the arm raised to its home
+        shape (upper arm up, forearm level) at the same bearing, the tool still pointing down. The last
+        resort of a free move whose lines and vias all sweep the upper arm or forearm through a pile or a
+        container wall."""
+        folded = np.array(q, dtype=float)
+        folded[1:4] = np.asarray(self.layout.home_q, dtype=float)[1:4]
+        return folded
 
     def _check(self, chain: list, motions: "list[_Motion]", scene: "PlanScene", grasp: Grasp | None,
                placed: Obstacle | None = None, ignored: frozenset[str] = frozenset(),
@@ -606,6 +634,17 @@ def _movement_blocked(failure: PlanFailure | None, over: frozenset[str]) -> Plan
     return failure
 
 
+def _leaning_block(failure: PlanFailure, scene: PlanScene, depth_m: float) -> PlanFailure:
+    """A lift's last failure (straight, escapes and slide all failed), marked infeasible where a box leans
+    over the target's top (``PlanScene.leaning_over``): a movement block, which the paper's precedence
+    graph would have drawn from the top views."""
+    leaning = scene.leaning_over(depth_m)
+    if leaning is None:
+        return failure
+    return PlanFailure(f"{leaning} leans over {scene.target.name} (movement block); the lift met "
+                       f"{failure.reason.removeprefix('collision of ')}", infeasible=True, movement_block=True)
+
+
 def _held_box_hit(failure: PlanFailure | None) -> str | None:
     """The obstacle a failure's held box collided with, or None where it was another part or no failure."""
     if failure is None or not failure.reason.startswith("collision of held box with "):
@@ -622,6 +661,25 @@ def _first_ik(ik, world_T: np.ndarray, heights: tuple[float, ...], seed: np.ndar
         if not isinstance(result, IkFailure):
             return result
     return result
+
+
+def _highest_ik(ik, world_T: np.ndarray, low_z: float, high_z: float, seed: np.ndarray, tolerance_m: float = 0.005):
+    """IK of ``world_T`` moved up to the highest reachable TCP height (world z) in ``[low_z, high_z]``,
+    within ``tolerance_m`` (bisection: along a vertical line the arm reaches one interval of heights);
+    or the failure at ``low_z``. Above a pile out of reach every centimetre up is clearance the transfer
+    needs (the held box grazed a neighbour's top by millimetres from a level halfway up)."""
+    best = _first_ik(ik, world_T, (high_z,), seed)
+    if not isinstance(best, IkFailure):
+        return best
+    best = _first_ik(ik, world_T, (low_z,), seed)
+    while not isinstance(best, IkFailure) and high_z - low_z > tolerance_m:
+        middle = (low_z + high_z) / 2.0
+        q = _first_ik(ik, world_T, (middle,), best)
+        if isinstance(q, IkFailure):
+            high_z = middle
+        else:
+            low_z, best = middle, q
+    return best
 
 
 def _turned(grasp: Grasp, yaw: float) -> Grasp:

@@ -31,6 +31,10 @@ CUP_RGBA = (0.1, 0.1, 0.1, 1.0)
 """Colour of the suction cup."""
 BASE_LINKS = ("base_link", "base_link_inertia", "base")
 """Links that rest on the pedestal: their contact with it is no collision."""
+FRAME_INERTIAL = ('<inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="0.001"/>'
+                  '<inertia ixx="1e-9" ixy="0" ixz="0" iyy="1e-9" iyz="0" izz="1e-9"/></inertial>')
+"""Mass and inertia of a link that is only a frame (1 g, 1e-9 kg m^2): next to nothing, and not pybullet's
+default of 1 kg and 1 kg m^2 for a link without an inertial."""
 
 
 @dataclass(frozen=True)
@@ -177,6 +181,10 @@ def _robot_urdf(config: SimConfig) -> str:
 
     Visuals use the collision meshes (about 10k triangles instead of 130k; the cable-label base becomes the
     plain base): same frames, and a 640x480 frame with the arm in view renders about three times faster.
+    The frame links without mass (``base``, ``flange``, ``tool0``) get a negligible one (``FRAME_INERTIAL``):
+    without it pybullet gives each 1 kg and 1 kg m^2, and the wrist's 28 N m could not swing the flange's
+    two at the planned accelerations (wrist 2 lagged 1.85 degrees at a grasp, the cup met the face 11 mm
+    off its centre and the box was placed 17 mm off).
     """
     robot = config.robot
     source = airo_models.get_urdf_path("ur5e")
@@ -191,6 +199,7 @@ def _robot_urdf(config: SimConfig) -> str:
         lean = name if os.path.exists(f"{folder}/collision/{name}.obj") else "base"
         text = text.replace(f'filename="visual/{name}.obj"', f'filename="collision/{lean}.obj"')
     text = text.replace('filename="', f'filename="{folder}/')
+    text = re.sub(r'<link name="(\w+)"\s*/>', rf'<link name="\1">{FRAME_INERTIAL}</link>', text)
     cylinder = f'<cylinder radius="{robot.cup_radius_m}" length="{robot.cup_length_m}"/>'
     centre = f'<origin xyz="0 0 {-robot.cup_length_m / 2}" rpy="0 0 0"/>'
     cup = f"""

@@ -92,7 +92,7 @@ class Scene(Workspace):
             if not strays:
                 break
             simulated += report.sim_time_s + self._drop_in_batches(
-                [self.box_sizes_units[i] for i in strays], lambda k, pose: self._move_box(strays[k], pose), rng,
+                [self.box_sizes_units[i] for i in strays], lambda k, pose: self.move_box(strays[k], pose), rng,
                 moving=strays)
             report = self.settle()
         return SettleReport(report.settled, simulated + report.sim_time_s)
@@ -116,7 +116,7 @@ class Scene(Workspace):
             simulated += self._step_until_rest(DROP_WAIT_MAX_S, DROP_REST_SPEED_MPS, DROP_REST_SPIN_RADPS).sim_time_s
         return simulated
 
-    def _move_box(self, box_id: int, world_T_box: np.ndarray) -> None:
+    def move_box(self, box_id: int, world_T_box: np.ndarray) -> None:
         """Put box `box_id` at `world_T_box`, at rest."""
         body = self.box_bodies[box_id]
         p.resetBasePositionAndOrientation(body, *pose_from_matrix(world_T_box), physicsClientId=self.client)
