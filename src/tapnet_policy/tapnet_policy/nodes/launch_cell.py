@@ -56,6 +56,9 @@ TOPICS = ["cell_state|tapnet_interfaces/msg/CellState|latched", "source_scene|ta
           "container_state/markers|visualization_msgs/msg/MarkerArray|latched",
           "chosen_pick/markers|visualization_msgs/msg/MarkerArray|latched",
           "joint_states|sensor_msgs/msg/JointState|default"]
+EVENT_TOPICS = ["chosen_pick/markers"]
+"""Recorded topics whose every message counts: the orchestrator starts the first episode only once the
+recorder is subscribed to them (``OrchestratorNode.wait_for_recorder``)."""
 
 
 def node_argv(module: str, params_file: str, params: dict) -> list[str]:
@@ -188,7 +191,7 @@ def run(args) -> int:
     kill_at = int(args.fault.split("@")[1]) if args.fault.startswith("kill-policy@") else None
     orchestrator_params = {"episodes": episodes, "seed": args.seed, "box_count": args.boxes, "generator": args.generator,
                            "stacked": args.layout == "stacked", "target": args.target, "out_dir": str(out),
-                           "measure_held": args.measure_held}
+                           "measure_held": args.measure_held, "recorded_events": ",".join(EVENT_TOPICS)}
     start = time.monotonic()
     orchestrator = subprocess.Popen(graph.argv(ORCHESTRATOR, orchestrator_params), stdout=subprocess.PIPE,
                                     stderr=open(out / "logs" / "cell_orchestrator.log", "a"), text=True,

@@ -66,6 +66,7 @@ class OrchestratorNode(Node):
         self.timeout_s = param("timeout_s", 60.0)
         self.max_scene_retries = param("max_scene_retries", 2)
         self.measure_held = param("measure_held", False)
+        self.recorded_events = [t for t in param("recorded_events", "").split(",") if t]
         self.scene: SourceScene | None = None
         self.truth: GroundTruth | None = None
         self.create_subscription(SourceScene, "source_scene", self.on_scene, LATCHED)
@@ -231,7 +232,24 @@ class OrchestratorNode(Node):
     def run(self) -> list[dict]:
         while not (self.executor_client.wait_for_server(timeout_sec=1.0) and self.policy.wait_for_service(timeout_sec=1.0)):
             self.get_logger().info("waiting for execute_pick_place and get_next_pick")
+        self.wait_for_recorder()
         return [self.run_episode(k) for k in range(self.episodes)]
+
+    def wait_for_recorder(self) -> None:
+        """Wait, up to ``timeout_s``, until each of ``recorded_events`` has a publisher and a subscriber.
+
+        An event published before the recorder has matched its writer reaches the bag only from the
+        writer's history, and a writer that dies first takes it along: on a loaded machine the recorder
+        matched the policy 60 s late, and the policy killed after its second pick took the first two
+        chosen-pick markers with it."""
+        deadline = time.monotonic() + self.timeout_s
+        for topic in self.recorded_events:
+            while self.count_publishers(topic) < 1 or self.count_subscribers(topic) < 1:
+                if time.monotonic() > deadline:
+                    self.get_logger().warn(f"{topic}: nothing records it after {self.timeout_s:.0f} s; "
+                                           "its messages may be missing from the bag")
+                    return
+                time.sleep(0.1)
 
     def run_episode(self, k: int) -> dict:
         start = time.monotonic()
