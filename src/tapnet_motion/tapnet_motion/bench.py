@@ -398,9 +398,8 @@ def _wait_for_rest(cell) -> None:
     for _ in range(REST_ROUNDS):
         scene.step(REST_CHECK_S)
         after = [scene.world_T_box(i) for i in range(len(scene.box_bodies))]
-        if all(np.linalg.norm(a[:3, 3] - b[:3, 3]) <= REST_MOVE_M
-               and np.arccos(np.clip((np.trace(b[:3, :3].T @ a[:3, :3]) - 1) / 2, -1.0, 1.0)) <= REST_TURN_RAD
-               for a, b in zip(after, before)):
+        if all(mm <= 1e3 * REST_MOVE_M and deg <= np.degrees(REST_TURN_RAD)
+               for mm, deg in (pose_error(a, b) for a, b in zip(after, before))):
             return
         before = after
 

@@ -118,35 +118,38 @@ def box_points(ob: Obstacle, per_axis: int = 9) -> np.ndarray:
     return ob.world_T_box[:3, 3] + grid @ ob.world_T_box[:3, :3].T
 
 
-def within_top_view(ob: Obstacle, xy: np.ndarray, inset_m: float = 0.0) -> np.ndarray:
-    """Which horizontal points ``xy`` (n, 2) lie in an obstacle's top view shrunk by ``inset_m``: the top
-    view is where its slabs across the normals of its axes' horizontal parts meet (its edges')."""
-    corners = top_view(ob)
-    inside = np.ones(len(xy), bool)
+def top_view_normals(ob: Obstacle) -> list[np.ndarray]:
+    """Unit normals (2,) of an obstacle's top-view edges. Each edge is a box edge seen from above, so
+    they are the normals of the box axes' horizontal parts (three, tilted or not; a vertical axis's
+    edges are points from above and give none)."""
+    normals = []
     for k in range(3):
         axis = np.array([-ob.world_T_box[1, k], ob.world_T_box[0, k]])
         norm = np.linalg.norm(axis)
-        if norm < 1e-9:
-            continue
-        span, along = corners @ (axis / norm), xy @ (axis / norm)
+        if norm >= 1e-9:
+            normals.append(axis / norm)
+    return normals
+
+
+def within_top_view(ob: Obstacle, xy: np.ndarray, inset_m: float = 0.0) -> np.ndarray:
+    """Which horizontal points ``xy`` (n, 2) lie in an obstacle's top view shrunk by ``inset_m``: where
+    its slabs across its edge normals meet."""
+    corners = top_view(ob)
+    inside = np.ones(len(xy), bool)
+    for normal in top_view_normals(ob):
+        span, along = corners @ normal, xy @ normal
         inside &= (along > span.min() + inset_m) & (along < span.max() - inset_m)
     return inside
 
 
 def top_views_overlap(a: Obstacle, b: Obstacle, depth_m: float = 0.0) -> bool:
     """Whether the top views of two oriented boxes overlap by more than ``depth_m`` across every
-    direction that could separate them. Each edge of a top view is a box edge seen from above, so the
-    normals of the box axes' horizontal parts (three a box, tilted or not) are all the separating axes."""
+    direction that could separate them: the edge normals of both (separating axes of convex polygons)."""
     pa, pb = top_view(a), top_view(b)
-    for R in (a.world_T_box[:3, :3], b.world_T_box[:3, :3]):
-        for k in range(3):
-            axis = np.array([-R[1, k], R[0, k]])
-            norm = np.linalg.norm(axis)
-            if norm < 1e-9:  # a vertical box axis: its edges are points from above
-                continue
-            ra, rb = pa @ (axis / norm), pb @ (axis / norm)
-            if min(ra.max(), rb.max()) - max(ra.min(), rb.min()) <= depth_m:
-                return False
+    for normal in top_view_normals(a) + top_view_normals(b):
+        ra, rb = pa @ normal, pb @ normal
+        if min(ra.max(), rb.max()) - max(ra.min(), rb.min()) <= depth_m:
+            return False
     return True
 
 
