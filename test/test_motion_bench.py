@@ -4,6 +4,7 @@ import json
 import numpy as np
 import pytest
 
+from tapnet_motion import bench
 from tapnet_motion.bench import (REST_CHECK_S, REST_MOVE_M, ContainerMap, _wait_for_rest, main as bench_main,
                                  pick_and_place, rests_in_slot)
 from tapnet_motion.cell import CellLayout
@@ -124,27 +125,50 @@ def test_heights__a_tilted_box_tops_its_cells_with_its_slope(tilt_deg, spread_m)
     assert under_face.max() - under_face.min() == pytest.approx(spread_m / 2, abs=0.0015)
 
 
-@pytest.mark.parametrize("over_edge, rests", [(False, True), (True, False)])
-def test_rests_in_slot__a_box_over_its_support_s_edge_tips_and_the_trial_leaves_no_trace(over_edge, rests):
-    # A 16 x 12 x 8 cm box on the container floor as the support; a 16 x 16 x 8 cm box set on its top,
-    # centred over it or with its centre 4 cm beyond its edge (the height map's rule alone does not judge
-    # the second: it sees only the top under the slot).
+def _box_on_a_support(cell, layout):
+    """A 16 x 12 x 8 cm support on the container floor, centred 0.2 m into it along x and y; the 16 x 16
+    x 8 cm box 1 beside it in the source area. Returns the packed ids and box 1."""
+    cell.scene.add_boxes_layout(np.array([[40, 30, 20], [40, 40, 20]]), np.array([[10, 10, 0], [70, 10, 0]]))
+    support = np.array(layout.world_T_container, dtype=float)
+    support[:3, 3] += [0.2, 0.2, 0.04]
+    cell.scene.move_box(0, support)
+    cell.scene.settle()
+    return set(cell.scene.container_contents()[0]), truth(cell)[1]
+
+
+def _slot_over_the_support(planner, box, shift_x_m):
+    """The slot (corner, extent) on the support's top whose centre lies ``shift_x_m`` from the support's
+    centre along x (its edge is 8 cm out), for packing state 4 (local Z up, not turned)."""
+    extent = np.asarray(box.size_m) + planner.config.grasp.size_margin_m
+    return np.array([0.2 - extent[0] / 2 + shift_x_m, 0.2 - extent[1] / 2, 0.08]), extent
+
+
+@pytest.mark.parametrize("shift_x_m, rests", [(0.0, True), (0.12, False)])
+def test_rests_in_slot__a_box_over_its_support_s_edge_tips_and_the_trial_leaves_no_trace(shift_x_m, rests):
+    # The box set on the support's top, centred over it or with its centre 4 cm beyond its edge (the
+    # height map's rule alone does not judge the second: it sees only the top under the slot).
     config = SimConfig()
     layout = CellLayout(**motion_layout_params(config))
     planner = MotionPlanner(layout, PlannerConfig.for_tool(config.robot.cup_length_m))
     with Cell(config, prefer_egl=False) as cell:
-        cell.scene.add_boxes_layout(np.array([[40, 30, 20], [40, 40, 20]]), np.array([[10, 10, 0], [70, 10, 0]]))
-        support = np.array(layout.world_T_container, dtype=float)
-        support[:3, 3] += [0.2, 0.2, 0.04]
-        cell.scene.move_box(0, support)
-        cell.scene.settle()
-        packed = set(cell.scene.container_contents()[0])
+        packed, box = _box_on_a_support(cell, layout)
         assert packed == {0}
-        box = truth(cell)[1]
         before = [cell.scene.world_T_box(i) for i in range(2)]
-        state = 4  # local Z up, not turned: x along the box's 16 cm, y along its 16 cm
-        extent = np.asarray(box.size_m) + planner.config.grasp.size_margin_m
-        corner = np.array([0.2 - extent[0] / 2 + (0.12 if over_edge else 0.0), 0.2 - extent[1] / 2, 0.08])
-        assert rests_in_slot(cell, planner, box, state, 1, corner, extent, packed) is rests
+        corner, extent = _slot_over_the_support(planner, box, shift_x_m)
+        assert rests_in_slot(cell, planner, box, 4, 1, corner, extent, packed) is rests
         for i in range(2):
             np.testing.assert_allclose(cell.scene.world_T_box(i), before[i], atol=1e-9)
+
+
+@pytest.mark.parametrize("nudge_m, rests", [(0.0, True), (bench.SLOT_NUDGE_M, False)])
+def test_rests_in_slot__a_box_that_stands_only_at_the_exact_spot_is_refused(monkeypatch, nudge_m, rests):
+    # The box's centre 3 mm inside the support's edge: it stands let go exactly there (it tips from 1-2 mm
+    # beyond the edge on), but not let go 5 mm off towards the edge, so the nudged trial refuses the slot.
+    config = SimConfig()
+    layout = CellLayout(**motion_layout_params(config))
+    planner = MotionPlanner(layout, PlannerConfig.for_tool(config.robot.cup_length_m))
+    monkeypatch.setattr(bench, "SLOT_NUDGE_M", nudge_m)
+    with Cell(config, prefer_egl=False) as cell:
+        packed, box = _box_on_a_support(cell, layout)
+        corner, extent = _slot_over_the_support(planner, box, 0.08 - 0.003)
+        assert rests_in_slot(cell, planner, box, 4, 1, corner, extent, packed) is rests

@@ -181,7 +181,7 @@ def test_overhanging__a_box_above_the_target_whose_top_view_covers_its_side(over
 
     target = Obstacle("box 0", TARGET.world_T_box, TARGET.size_m)
     other = Obstacle("box 1", translation(0.0, over_y, bottom_z + 0.02), np.array([0.12, 0.10, 0.04]))
-    scene = PlanScene([other], [other], target, target, 0.1)
+    scene = PlanScene([other], [other], target, target, target, 0.1)
     assert scene.overhanging(scene.over_target(), 0.004) == ("box 1" if blocks else None)
 
 
@@ -292,6 +292,78 @@ def test_leaning_over__a_slab_whose_upper_edge_reaches_over_the_target_s_top(til
     world_T_slab[:3, :3] = [[np.cos(tilt), 0, np.sin(tilt)], [0, 1, 0], [-np.sin(tilt), 0, np.cos(tilt)]]
     target = Obstacle("box 0", TARGET.world_T_box, TARGET.size_m)
     slab = Obstacle("box 1", world_T_slab, np.array([0.04, 0.10, 0.20]))
-    scene = PlanScene([slab], [slab], target, target, 0.1)
+    scene = PlanScene([slab], [slab], target, target, target, 0.1)
     assert "box 1" not in scene.over_target()
     assert scene.leaning_over(0.001) == ("box 1" if leans else None)
+
+
+@pytest.mark.parametrize("tilt_deg, gap_m, rests", [(22.0, 0.0, True), (0.0, 0.0, False), (22.0, 0.005, False)])
+def test_resting_on__a_box_lying_on_a_tilted_target_s_upper_side(tilt_deg, gap_m, rests):
+    # A 4 cm slab face to face with the target's +y side, both turned tilt_deg about x: tilted 22 degrees
+    # the slab lies on that side (contact normal rising 0.37) without being over the target (its bottom is
+    # below the target's centre); upright it only stands beside it; 5 mm off it touches nothing.
+    from tapnet_motion.plan_scene import PlanScene
+
+    tilt = np.radians(tilt_deg)
+    R = np.array([[1, 0, 0], [0, np.cos(tilt), -np.sin(tilt)], [0, np.sin(tilt), np.cos(tilt)]])
+    world_T_target = translation(0.0, -0.5, 0.80)
+    world_T_target[:3, :3] = R
+    world_T_slab = world_T_target.copy()
+    world_T_slab[:3, 3] += R[:, 1] * (0.05 + 0.02 + gap_m)
+    target = Obstacle("box 0", world_T_target, np.array([0.12, 0.10, 0.10]))
+    slab = Obstacle("box 1", world_T_slab, np.array([0.10, 0.04, 0.10]))
+    scene = PlanScene([slab], [slab], target, target, target, 0.1)
+    assert "box 1" not in scene.over_target()
+    assert scene.resting_on(0.001, PlannerConfig().support_normal_z) == ("box 1" if rests else None)
+
+
+@pytest.mark.parametrize("neighbour_gap_m, escape_m", [(0.003, 0.001), (0.006, 0.001)])
+def test_plan_pick_place__box_between_a_wall_it_leans_on_and_a_near_neighbour_escapes_towards_the_wider_gap(
+        planner, q_home, neighbour_gap_m, escape_m):
+    # Leaning on the source area's -y wall (0.5 mm into it at detected sizes) with a taller neighbour
+    # 3 mm or 6 mm off its +y side. At 3 mm the enlarged sizes touch both sides, whose pushes would
+    # cancel; weighed by their gaps the wall's wins, and the lift-off moves 1 mm towards the neighbour.
+    y = -0.74 + 0.05 - 0.0005
+    wedged = SceneBox(0, translation(0.0, y, 0.80), np.array([0.12, 0.10, 0.10]))
+    neighbour = SceneBox(1, translation(0.0, y + 0.10 + neighbour_gap_m, 0.85), np.array([0.12, 0.10, 0.20]))
+    plan = planner.plan_pick_place([wedged, neighbour], 0, 4, 1, SLOT_CORNER, SLOT_EXTENT, q_home)
+    assert isinstance(plan, PickPlacePlan), plan
+    lift_off = next(seg for seg in plan.segments if seg.name == "lift")
+    world_T_tcp = np.asarray(planner.layout.world_T_base) @ planner.kin.fk(lift_off.q_end)
+    np.testing.assert_allclose(world_T_tcp[:3, 3] - plan.world_T_tool_pick[:3, 3],
+                               [0.0, escape_m, planner.config.lift_off_m], atol=1e-6)
+
+
+def test_plan_pick_place__arm_at_rest_within_the_size_margin_of_a_box_leaves_it(planner, q_home):
+    # A 10 cm box 1 mm from the arm at home (beside the upper arm, on its +x side): at enlarged sizes the
+    # start itself collides, at detected sizes it is free, and the approach leaves without touching it.
+    from tapnet_motion.collision import _transform
+    import coal
+
+    upper_arm = planner.checker.names.index("upper_arm_link_0")
+    world_T_part = planner.checker.world_T_parts(q_home)[0]
+    centre = world_T_part[upper_arm, :3, :3] @ planner.checker.local_centres[upper_arm] + world_T_part[upper_arm, :3, 3]
+    size = np.full(3, 0.10)
+
+    def gap(offset_x):
+        tf = _transform(translation(*(centre + [offset_x, 0.0, 0.0])))
+        return min(planner.checker._distance(shape, _transform(world_T), coal.Box(*size), tf)
+                   for shape, world_T in zip(planner.checker.shapes, world_T_part))
+
+    lo, hi = 0.0, 0.5  # bisect to the offset where the box is 1 mm from the nearest arm part
+    for _ in range(40):
+        lo, hi = ((lo + hi) / 2, hi) if gap((lo + hi) / 2) < 0.001 else (lo, (lo + hi) / 2)
+    beside = SceneBox(1, translation(*(centre + [hi, 0.0, 0.0])), size)
+    enlarged = Obstacle("box 1", beside.world_T_box, size + planner.config.grasp.size_margin_m)
+    assert planner.checker.check_path(np.array([q_home, q_home]), [enlarged]) is not None
+    plan = planner.plan_pick_place([TARGET, beside], 0, 4, 1, SLOT_CORNER, SLOT_EXTENT, q_home)
+    assert isinstance(plan, PickPlacePlan), plan
+    detected = Obstacle("box 1", beside.world_T_box, size)
+    assert planner.checker.check_path(plan.sample(50.0).q, [detected]) is None
+
+
+def test_touching__within_a_distance(planner):
+    a = Obstacle("a", np.eye(4), np.full(3, 0.1))
+    others = [Obstacle(f"{gap}", translation(0.1 + gap, 0.0, 0.0), np.full(3, 0.1)) for gap in (-0.001, 0.001, 0.003)]
+    assert planner.checker.touching(a, others) == frozenset({"-0.001"})
+    assert planner.checker.touching(a, others, within_m=0.002) == frozenset({"-0.001", "0.001"})

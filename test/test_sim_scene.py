@@ -53,6 +53,22 @@ def test_scene__twenty_rand_boxes_dropped_casually_all_stay_in_the_source_area()
     assert np.all(centres[:, 2] > config.table.top_z_m)
 
 
+@pytest.mark.parametrize("seed", [[1, 27], [1, 33]])
+def test_scene__no_dropped_box_rests_against_the_robot_or_its_pedestal(seed):
+    # The motion benchmark's scenes at these seeds once settled with a box leaning on the arm at home (the
+    # first) or on the robot's pedestal: such a box is put back onto the pile like one that fell out.
+    import pybullet as p
+
+    rng = np.random.default_rng(seed)
+    with Cell(SimConfig(), prefer_egl=False) as cell:
+        cell.scene.add_boxes_stacked(generate_sizes("rand", 20, rng), rng)
+        scene = cell.scene
+        pile = set(scene.box_bodies) | {scene.table, scene.source_walls}
+        touched = {cell.name_of_body(c[2]) for body in scene.box_bodies
+                   for c in p.getContactPoints(bodyA=body, physicsClientId=cell.client) if c[2] not in pile}
+    assert touched == set()
+
+
 def test_scene__layout_puts_box_centres_at_grid_positions():
     with Cell(prefer_egl=False) as cell:
         cell.scene.add_boxes_layout(np.array([[20, 30, 10], [10, 10, 40]]), np.array([[0, 0, 0], [50, 60, 0]]))

@@ -6,7 +6,8 @@ poses and sizes), its cell ``CellLayout(**motion_layout_params(config))``. A pic
 face is free (rays from above hit it first) from that face, keeps the face up and packs the box into
 the container at the deepest-bottom-left spot of the container's height map, in the better of the two
 90-degree turns. The plan's joint trajectory is executed on the simulated arm, the suction cup switched
-on and off at its dwells, the scene settled; the box's resting pose is compared with the planned one.
+on and off at its dwells, and physics run with the arm still until no box moves; the box's resting pose is
+compared with the planned one.
 Each pick starts where the last one left the arm and reads the scene only once no box moves any more
 (``_wait_for_rest``). A scene ends when the container or the pickable boxes run out. Boxes at rest may
 sleep (Bullet's deactivation, woken by anything moving near them), which makes a physics step 2 to 3
@@ -86,6 +87,9 @@ SLOT_TRIAL_S = 1.0
 centimetres by then."""
 SLOT_TRIALS, SLOT_SPACING_M = 6, 0.01
 """Most slots tried in physics for one box, and how far apart (m, along any axis) the tried ones are."""
+SLOT_NUDGE_M = 0.005
+"""A slot's box must rest let go this far off the slot's centre too (``rests_in_slot``), metres: less than
+the clearance between packed boxes (the grid gap and the size margins)."""
 SIZE_RANGE_M = (0.06, 0.16)
 """``--no-sim``: box extents are drawn uniformly from this range, metres."""
 _AXIS_UP = (np.array([[0, 0, 1], [0, 1, 0], [-1, 0, 0]], float),  # local X up
@@ -288,28 +292,41 @@ def _pick_task(rng, planner: MotionPlanner, cell, container_map: ContainerMap, s
 def rests_in_slot(cell, planner: MotionPlanner, box: SceneBox, state: int, side: int, min_corner_m, extent_m,
                   packed: set) -> bool:
     """Whether ``box``, let go in its slot where a plan would release it, comes to rest there
-    (``TOLERANCE_MM``, ``TOLERANCE_DEG``) within ``SLOT_TRIAL_S`` without moving a packed box as far.
+    (``TOLERANCE_MM``, ``TOLERANCE_DEG``) within ``SLOT_TRIAL_S`` without moving a packed box as far, and
+    does so too when let go ``SLOT_NUDGE_M`` off to either side along both horizontal axes.
 
-    A physics trial, undone afterwards: the height map's support rule sees only the top surface under the
+    Physics trials, undone afterwards: the height map's support rule sees only the top surface under the
     slot, not whether the boxes below take the new load; a stack whose centre of mass ends up beyond its
-    own support tips (7 of the 8 placements beyond tolerance in 200 picks). The bench packs only where
-    the packing itself stands, so its figures are about the motion. A box the planner cannot grasp so
-    counts as resting: the planner reports why.
+    own support tips (7 of the 8 placements beyond tolerance in 200 picks). The nudged trials keep a
+    margin: a stack that stands only at the exact spot tipped under the real release's small push (the
+    next slot 8 mm over had failed its trial). The bench packs only where the packing itself stands, so
+    its figures are about the motion. A box the planner cannot grasp so counts as resting: the planner
+    reports why.
     """
-    import pybullet as p
-
     grasp = plan_grasp(box.world_T_box, box.size_m, state, side, planner.config.grasp)
     if isinstance(grasp, GraspFailure):
         return True
     world_T_release = placed_box_poses(grasp, planner.layout.world_T_container, min_corner_m, extent_m,
                                        planner.config.grasp)[0]
+    for offset in ((0, 0), (1, 0), (-1, 0), (0, 1), (0, -1)):
+        world_T_nudged = world_T_release.copy()
+        world_T_nudged[:2, 3] += SLOT_NUDGE_M * np.array(offset)
+        if not _rests_after_release(cell, box.id, world_T_nudged, packed, planner.config.grasp):
+            return False
+    return True
+
+
+def _rests_after_release(cell, box_id: int, world_T_release: np.ndarray, packed: set, grasp_config) -> bool:
+    """One trial of ``rests_in_slot``: box ``box_id`` let go at ``world_T_release``, physics run, undone."""
+    import pybullet as p
+
     scene = cell.scene
     saved = p.saveState(physicsClientId=cell.client)
     try:
         before = {i: scene.world_T_box(i) for i in packed}
-        scene.move_box(box.id, world_T_release)
+        scene.move_box(box_id, world_T_release)
         scene.step(SLOT_TRIAL_S)
-        moves = [pose_error(scene.world_T_box(box.id), resting_pose(world_T_release, planner.config.grasp))]
+        moves = [pose_error(scene.world_T_box(box_id), resting_pose(world_T_release, grasp_config))]
         moves += [pose_error(scene.world_T_box(i), world_T) for i, world_T in before.items()]
     finally:
         p.restoreState(saved, physicsClientId=cell.client)
@@ -319,10 +336,13 @@ def rests_in_slot(cell, planner: MotionPlanner, box: SceneBox, state: int, side:
 
 def pick_and_place(cell, planner: MotionPlanner, boxes: list[SceneBox], box_id: int, state: int, side: int,
                    min_corner_m, extent_m):
-    """Plan from where the simulated arm stands and, only when that succeeds, execute and settle.
+    """Plan from where the simulated arm stands and, only when that succeeds, execute and wait for rest.
 
     Returns ``(plan or PlanFailure, planning wall ms, planning CPU ms, collisions, held)``; after a failure
-    nothing has moved: the arm was never commanded and no physics was stepped.
+    nothing has moved: the arm was never commanded and no physics was stepped. The wait after the place
+    steps at the control rate (``_wait_for_rest``), not at the scene's coarser settle rate: switching
+    Bullet's time step under boxes at rest jolts their contacts, and a placed box once slid 6 mm off
+    its slot that way (with the same wait at the control rate it stayed within 0.5 mm).
     """
     plan, wall_ms, cpu_ms = timed_plan(planner, boxes, box_id, state, side, min_corner_m, extent_m, cell.robot.q())
     if isinstance(plan, PlanFailure):
@@ -330,7 +350,7 @@ def pick_and_place(cell, planner: MotionPlanner, boxes: list[SceneBox], box_id: 
     if not 0 <= box_id < len(cell.scene.box_bodies):
         return PlanFailure(f"box {box_id} is not in the simulated scene"), wall_ms, cpu_ms, [], False
     hit, held = _execute(cell, plan, cell.scene.box_bodies[box_id])
-    cell.scene.settle()
+    _wait_for_rest(cell)
     return plan, wall_ms, cpu_ms, hit, held
 
 

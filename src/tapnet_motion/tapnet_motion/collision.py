@@ -217,11 +217,12 @@ class CollisionChecker:
         return frozenset(obstacles[o].name for o in near.tolist()
                          if self._distance(parts.shapes[-1], tf, *scene.coal(o)) <= 0.0)
 
-    def touching(self, box: Obstacle, obstacles: list[Obstacle]) -> frozenset[str]:
-        """Names of the ``obstacles`` that ``box`` touches or overlaps."""
+    def touching(self, box: Obstacle, obstacles: list[Obstacle], within_m: float = 0.0) -> frozenset[str]:
+        """Names of the ``obstacles`` that ``box`` touches or overlaps, or comes within ``within_m`` of."""
         shape, tf = coal.Box(*box.size_m), _transform(box.world_T_box)
         scene = self._prepared(obstacles)
-        return frozenset(ob.name for o, ob in enumerate(obstacles) if self._distance(shape, tf, *scene.coal(o)) <= 0.0)
+        return frozenset(ob.name for o, ob in enumerate(obstacles)
+                         if self._distance(shape, tf, *scene.coal(o)) <= within_m)
 
     def _parts(self, held: tuple[np.ndarray, np.ndarray] | None) -> "_Parts":
         """The robot's collision parts, and the held box ``(tcp_T_box, size_m)`` as one more on the last joint."""
@@ -255,6 +256,16 @@ class CollisionChecker:
         result = coal.DistanceResult()
         coal.distance(shape_a, tf_a, shape_b, tf_b, self._request, result)
         return result.min_distance
+
+
+def box_contact(a: Obstacle, b: Obstacle) -> tuple[float, np.ndarray]:
+    """Signed distance between the oriented boxes ``a`` and ``b`` (metres, negative where they overlap)
+    and the unit normal (3,) pointing from ``a`` towards ``b``."""
+    request, result = coal.DistanceRequest(), coal.DistanceResult()
+    request.enable_signed_distance = True
+    coal.distance(coal.Box(*a.size_m), _transform(a.world_T_box), coal.Box(*b.size_m), _transform(b.world_T_box),
+                  request, result)
+    return float(result.min_distance), np.asarray(result.normal, dtype=float)
 
 
 def _transform(world_T: np.ndarray) -> coal.Transform3s:

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .collision import Obstacle
+from .collision import Obstacle, box_contact
 from .grasp import Grasp, GraspConfig
 
 
@@ -23,12 +23,19 @@ class PlanScene:
     detected: list[Obstacle]
     """The same, the boxes at their detected sizes (without the margin)."""
     target: Obstacle
-    """The box to pick, where it lies."""
+    """The box to pick, where it lies (with the size margin)."""
+    target_detected: Obstacle
+    """The same at its detected size."""
     under_cup: Obstacle
     """The target as an obstacle of the arm before the grasp: its grasped face where it was detected
     (``cup_side_trimmed``), so the cup's tip rests on it at the grasp without touching."""
     reach_m: float
     """Horizontal distance from the TCP within which an obstacle counts as under the held box, metres."""
+    near: frozenset[str] = frozenset()
+    """Obstacles that come within the lines' tolerance of the target at enlarged sizes without touching it
+    or lying over it: the lift out of the pile counts them between detected sizes, as it does those the
+    target touches, or a neighbour just beyond the margins would stop a lift that clears it by
+    millimetres."""
     tops: np.ndarray = field(init=False, repr=False)
     """``(o + 1,)`` highest point of each obstacle, then of the target, world z."""
     footprints: np.ndarray = field(init=False, repr=False)
@@ -74,6 +81,19 @@ class PlanScene:
             inside = within_top_view(target, points[:, :2], depth_m)
             if inside.any() and points[inside, 2].min() > centre_z:
                 return ob.name
+        return None
+
+    def resting_on(self, touch_m: float, min_normal_z: float) -> str | None:
+        """The first box at detected sizes that lies in part on the target (at its detected size), or None:
+        one within ``touch_m`` of it whose contact normal, from the target out, rises at least
+        ``min_normal_z``. A box leaning on a tilted target's upper side is carried by it there, lower
+        than ``over_target`` and not over its top: the target rising straight up pushes it up, and an
+        escape sideways drags it along."""
+        for ob in self.detected:
+            if ob.name.startswith("box "):
+                distance, normal = box_contact(self.target_detected, ob)
+                if distance <= touch_m and normal[2] >= min_normal_z:
+                    return ob.name
         return None
 
     def clear_z_near(self, xy: np.ndarray, extra_m: float) -> float:

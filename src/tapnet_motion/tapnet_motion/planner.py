@@ -21,10 +21,14 @@ the container's rim and contents near the slot, one height for both ends where t
 Before any collision check every key pose (pick, both safe levels, place) must have IK on the branch;
 then the key poses alone are checked, then the motions. Over its first ``lift_off_m`` off the pile the
 held box's contacts with what it touched at the pick (supports, neighbours, walls; never a box lying
-over it) do not count; above that those count between detected sizes, without the size margins, so a
-box 2 mm from a neighbour rises past it while one leaning on a wall is not dragged up it (it is lifted
-away from the wall); only a box wedged so that it cannot move away slides straight up along what it
-touches where it lies, never more than ``slide_depth_m`` into it. While it goes down the last
+over it) do not count; above that those count between detected sizes, without the size margins, as do
+all along those within ``line_tolerance_m`` of the box's margins, so a box 2 mm from a neighbour rises
+past it while one leaning on a wall is not dragged up it (it is lifted away from the wall, towards the
+wider gap where something else is near); only a box wedged so that it cannot move away slides straight
+up along what it touches where it lies, never more than ``slide_depth_m`` into it. A box that cannot
+rise because another lies over it, leans over its top or lies on its tilted side is a movement block:
+the pick is infeasible and the caller asks for another. An arm that starts within the size margin of
+a box leaves it checked at detected sizes. While it goes down the last
 ``approach_distance_m`` into the slot its contacts with what it touches there do not count. The tool is
 a cylinder to its tip; at the grasp and the release the tip meets the grasped face where it was detected, half the size
 margin below the TCP, so nothing else may touch it. Straight TCP lines near contact are joint lines
@@ -39,7 +43,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .cell import CellLayout
-from .collision import CollisionChecker, CollisionConfig, Obstacle
+from .collision import CollisionChecker, CollisionConfig, Obstacle, box_contact
 from .grasp import Grasp, GraspConfig, GraspFailure, place_tool_pose, placed_box_poses, plan_grasp
 from .kinematics import IkFailure, KinematicsConfig, Ur5eKinematics
 from .linear import line_midpoint, line_waypoints
@@ -68,13 +72,19 @@ class PlannerConfig:
     """Straight-up retreat after release, metres."""
     line_tolerance_m: float = 0.002
     """Allowed TCP deviation from the straight lines near contact (descend, lift, place), metres."""
-    lift_escapes_m: tuple[float, ...] = (0.002, 0.005, 0.01, 0.02, 0.04)
+    lift_escapes_m: tuple[float, ...] = (0.001, 0.002, 0.005, 0.01, 0.02, 0.04)
     """Where the straight lift collides, lift-offs that also move this far away from what the box
     touched beside it at the pick are tried, metres."""
+    escape_gap_floor_m: float = 0.0005
+    """The escape's direction weighs each side by one over its gap to the box at detected sizes, the gap
+    taken as at least this, metres (a side it touches counts as this near)."""
     slide_depth_m: float = 0.001
     """Above the lift-off the held box may stay in a contact it had where it lay (a wall or neighbour it
     leans on, at detected sizes) while it overlaps it by no more than this, metres: the bench's
     ``LIFT_OFF_M``, the depth to which such a contact is the box leaving its neighbours."""
+    support_normal_z: float = 0.25
+    """A box touching the target whose contact normal (from the target out) rises at least this much lies
+    in part on the target (``PlanScene.resting_on``): where every lift fails, it is a movement block."""
     line_splits: int = 4
     """Most halvings of a straight line away from contact (raise, lower, retreat) where its joint line
     collides: up to 16 pieces, within about 1/256 of the single joint line's deviation from the TCP line."""
@@ -195,8 +205,12 @@ class MotionPlanner:
                                        for b in others],
                        self._static + [Obstacle(f"box {b.id}", b.world_T_box, np.asarray(b.size_m)) for b in others],
                        Obstacle(f"box {box_id}", target.world_T_box, grasp.size_m),
+                       Obstacle(f"box {box_id}", target.world_T_box, np.asarray(target.size_m, dtype=float)),
                        cup_side_trimmed(f"box {box_id}", target.world_T_box, grasp, self.config.grasp),
                        self.config.transfer_clearance_m + np.linalg.norm(grasp.size_m) / 2)
+        scene = replace(scene, near=self.checker.touching(scene.target, scene.obstacles, self.config.line_tolerance_m)
+                        - self.checker.touching(scene.target, scene.obstacles) - scene.over_target())
+        leaving = self._leaving(scene, q_start)
         failures: list[PlanFailure] = []
         ik_failures: list[PlanFailure] = []
         arm_blocked: dict = {}  # (key pose, q[:5]) -> failure of an arm link there, whatever the last wrist
@@ -209,7 +223,7 @@ class MotionPlanner:
                 if isinstance(candidate, PlanFailure):
                     ik_failures.append(candidate)
                     continue
-                result = self._plan_candidate(turned, candidate, scene, q_start, arm_blocked)
+                result = self._plan_candidate(turned, candidate, scene, leaving, q_start, arm_blocked)
                 if isinstance(result, PickPlacePlan):
                     return result
                 failures.append(result)
@@ -282,10 +296,11 @@ class MotionPlanner:
                 best = (cost, _Candidate(q_pick, q_pick_top, q_place_top, q_place, world_T_place, world_T_box_placed))
         return best[1] if best is not None else failure
 
-    def _plan_candidate(self, grasp: Grasp, c: "_Candidate", scene: "PlanScene", q_start: np.ndarray,
-                        arm_blocked: dict) -> PickPlacePlan | PlanFailure:
+    def _plan_candidate(self, grasp: Grasp, c: "_Candidate", scene: "PlanScene", leaving: "PlanScene",
+                        q_start: np.ndarray, arm_blocked: dict) -> PickPlacePlan | PlanFailure:
         """The chain for one grasp on one IK branch, checked cheapest first: the key poses alone, then
-        the motions in execution order.
+        the motions in execution order; the approach out of ``q_start`` against ``leaving``
+        (``_leaving``).
 
         The links before the last wrist do not move with it, so a key pose where one of them collides
         fails for every tool turn with the same first five joints: ``arm_blocked`` remembers those
@@ -315,7 +330,7 @@ class MotionPlanner:
         world_T_pick_top = self._world_fk(c.q_pick_top)
         world_T_place_top = self._world_fk(c.q_place_top)
         chain: list[_Motion] = []
-        failure = (self._free_move(chain, "approach", q_start, c.q_pick_top, scene, False)
+        failure = (self._free_move(chain, "approach", q_start, c.q_pick_top, leaving, False)
                    or self._add_lines(chain, scene, [("descend", _raised(world_T_pick, approach), False, False),
                                                      ("descend", world_T_pick, False, True)])
                    or self._lift(chain, scene, grasp, world_T_pick_top, picked_from, over)
@@ -327,6 +342,23 @@ class MotionPlanner:
             return failure
         segments = self._timed_chain(chain, q_start)
         return PickPlacePlan(tuple(segments), world_T_pick, world_T_place, c.world_T_box_placed, grasp)
+
+    def _leaving(self, scene: "PlanScene", q_start: np.ndarray) -> "PlanScene":
+        """The scene the approach out of ``q_start`` is checked against.
+
+        An arm at rest within the size margin of a box (a box settled against it, or a pile grew next to
+        where it waits) would find its own start in collision and never move. The boxes it touches
+        there at enlarged sizes (the target's face under the cup among them) count at their detected
+        sizes for the approach instead: it leaves without pushing into any of them.
+        """
+        at_start = np.array([q_start, q_start])
+        every = scene.obstacles + [scene.under_cup]
+        if self.checker.check_path(at_start, every) is None:
+            return scene
+        touched = {ob.name for ob in every if self.checker.check_path(at_start, [ob]) is not None}
+        return replace(scene,
+                       obstacles=[d if ob.name in touched else ob for ob, d in zip(scene.obstacles, scene.detected)],
+                       under_cup=scene.target_detected if scene.under_cup.name in touched else scene.under_cup)
 
     def _lift(self, chain: list, scene: "PlanScene", grasp: Grasp, world_T_pick_top: np.ndarray,
               picked_from: frozenset[str], over: frozenset[str]) -> PlanFailure | None:
@@ -348,17 +380,29 @@ class MotionPlanner:
         failure = self._lift_or_escape(chain, scene, grasp, world_T_pick_top, picked_from, over)
         if failure is None or failure.movement_block:
             return failure
-        detected = Obstacle(scene.target.name, scene.target.world_T_box, grasp.size_m - self.config.grasp.size_margin_m)
-        slide = self.checker.touching(detected, scene.detected) & picked_from
-        if not slide:
-            return _leaning_block(failure, scene, self.config.slide_depth_m)
-        trial = list(chain)
-        lift_off = min(self.config.lift_off_m, self.config.approach_distance_m)
-        if self._lift_lines(trial, scene, grasp, np.zeros(3), lift_off, world_T_pick_top, picked_from, picked_from,
-                            frozenset(), slide) is None:
-            chain[:] = trial
-            return None
-        return _leaning_block(failure, scene, self.config.slide_depth_m)
+        slide = self.checker.touching(scene.target_detected, scene.detected) & picked_from
+        if slide:
+            trial = list(chain)
+            lift_off = min(self.config.lift_off_m, self.config.approach_distance_m)
+            if self._lift_lines(trial, scene, grasp, np.zeros(3), lift_off, world_T_pick_top, picked_from,
+                                picked_from, frozenset(), slide) is None:
+                chain[:] = trial
+                return None
+        return self._movement_block_after(failure, scene)
+
+    def _movement_block_after(self, failure: PlanFailure, scene: "PlanScene") -> PlanFailure:
+        """A lift's last failure (straight, escapes and slide all failed), marked infeasible where a box leans
+        over the target's top (``PlanScene.leaning_over``) or lies in part on it (``PlanScene.resting_on``):
+        a movement block, which the paper's precedence graph draws from the top views and the supports."""
+        blocker = scene.leaning_over(self.config.slide_depth_m)
+        relation = "leans over"
+        if blocker is None:
+            blocker = scene.resting_on(self.config.slide_depth_m, self.config.support_normal_z)
+            relation = "rests on"
+        if blocker is None:
+            return failure
+        return PlanFailure(f"{blocker} {relation} {scene.target.name} (movement block); the lift met "
+                           f"{failure.reason.removeprefix('collision of ')}", infeasible=True, movement_block=True)
 
     def _lift_or_escape(self, chain: list, scene: "PlanScene", grasp: Grasp, world_T_pick_top: np.ndarray,
                         picked_from: frozenset[str], over: frozenset[str]) -> PlanFailure | None:
@@ -380,11 +424,15 @@ class MotionPlanner:
         sides = {ob.name: away_from(ob, scene.target.world_T_box[:3, 3])
                  for ob in scene.obstacles if ob.name in beside}
         # what the box leans on sideways, and what the lift met even where it lies lower (a wall's top edge)
-        side_pushes = [v for name, v in sides.items()
+        side_pushes = [(name, v) for name, v in sides.items()
                        if np.linalg.norm(v[:2]) > (1e-9 if name == hit else abs(v[2]))]
         if not side_pushes:
             return straight
-        away = np.sum([v * [1.0, 1.0, 0.0] / np.linalg.norm(v[:2]) for v in side_pushes], axis=0)
+        # each side pushes the harder the nearer it is at detected sizes: wedged between a wall and a
+        # neighbour, the box moves towards the wider gap instead of along the two
+        gaps = {ob.name: max(box_contact(scene.target_detected, ob)[0], self.config.escape_gap_floor_m)
+                for ob in scene.detected if ob.name in sides}
+        away = np.sum([v * [1.0, 1.0, 0.0] / np.linalg.norm(v[:2]) / gaps[name] for name, v in side_pushes], axis=0)
         if np.linalg.norm(away) < 1e-6:
             return straight
         away /= np.linalg.norm(away)
@@ -405,7 +453,9 @@ class MotionPlanner:
         there, then the raise to ``world_T_pick_top`` moved by ``shift``; appended to ``chain`` when free.
         Along the lift-off the contacts with ``ignored`` do not count and those with ``graze_off`` count
         between detected sizes; above it those with ``graze`` count between detected sizes, those with
-        ``slide`` among them only deeper than ``slide_depth_m``."""
+        ``slide`` among them only deeper than ``slide_depth_m``; those with ``PlanScene.near`` count
+        between detected sizes all along."""
+        graze, graze_off = graze | scene.near, graze_off | scene.near
         world_T_off = _raised(grasp.world_T_tool, lift_off)
         world_T_off[:3, 3] += shift
         world_T_up = _raised(world_T_off, self.config.approach_distance_m - lift_off)
@@ -632,17 +682,6 @@ def _movement_blocked(failure: PlanFailure | None, over: frozenset[str]) -> Plan
     if _held_box_hit(failure) in over:
         return replace(failure, infeasible=True, movement_block=True)
     return failure
-
-
-def _leaning_block(failure: PlanFailure, scene: PlanScene, depth_m: float) -> PlanFailure:
-    """A lift's last failure (straight, escapes and slide all failed), marked infeasible where a box leans
-    over the target's top (``PlanScene.leaning_over``): a movement block, which the paper's precedence
-    graph would have drawn from the top views."""
-    leaning = scene.leaning_over(depth_m)
-    if leaning is None:
-        return failure
-    return PlanFailure(f"{leaning} leans over {scene.target.name} (movement block); the lift met "
-                       f"{failure.reason.removeprefix('collision of ')}", infeasible=True, movement_block=True)
 
 
 def _held_box_hit(failure: PlanFailure | None) -> str | None:

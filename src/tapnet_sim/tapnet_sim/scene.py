@@ -88,7 +88,7 @@ class Scene(Workspace):
         simulated = self._drop_in_batches(list(sizes), lambda k, pose: self.spawn_box(sizes[k], pose), rng)
         report = self.settle()
         for _ in range(PUT_BACK_ROUNDS):
-            strays = [i for i in range(first, len(self.box_bodies)) if not self._in_source_area(i)]
+            strays = [i for i in range(first, len(self.box_bodies)) if not self._in_pile(i)]
             if not strays:
                 break
             simulated += report.sim_time_s + self._drop_in_batches(
@@ -127,6 +127,15 @@ class Scene(Workspace):
         area = self.config.source
         offset = self.world_T_box(box_id)[:2, 3] - np.asarray(area.centre_xy_m)
         return bool(np.all(np.abs(offset) <= np.asarray(area.size_xy_m) / 2))
+
+    def _in_pile(self, box_id: int) -> bool:
+        """Whether box `box_id` came to rest in the pile: its centre over the source area and touching
+        nothing but other boxes, the table and the source walls. A box that settled leaning on the robot
+        (a tall pile beside the arm's home pose) or on a container is put back like one that fell out:
+        no cell starts with a box held up by the arm."""
+        pile = set(self.box_bodies) | {self.table} | ({self.source_walls} if self.source_walls is not None else set())
+        touched = {c[2] for c in p.getContactPoints(bodyA=self.box_bodies[box_id], physicsClientId=self.client)}
+        return self._in_source_area(box_id) and touched <= pile
 
     def step(self, duration_s: float) -> None:
         """Run physics for `duration_s` of simulated time."""
