@@ -208,8 +208,9 @@ class MotionPlanner:
                        Obstacle(f"box {box_id}", target.world_T_box, np.asarray(target.size_m, dtype=float)),
                        cup_side_trimmed(f"box {box_id}", target.world_T_box, grasp, self.config.grasp),
                        self.config.transfer_clearance_m + np.linalg.norm(grasp.size_m) / 2)
-        scene = replace(scene, near=self.checker.touching(scene.target, scene.obstacles, self.config.line_tolerance_m)
-                        - self.checker.touching(scene.target, scene.obstacles) - scene.over_target())
+        close = self.checker.touching(scene.target, scene.obstacles, self.config.line_tolerance_m)
+        touched = self.checker.touching(scene.target, [ob for ob in scene.obstacles if ob.name in close])
+        scene = replace(scene, near=close - touched - scene.over_target())
         leaving = self._leaving(scene, q_start)
         failures: list[PlanFailure] = []
         ik_failures: list[PlanFailure] = []

@@ -17,7 +17,8 @@ from tapnet_sim.looks import box_rgba, box_visual, cardboard_texture
 from tapnet_sim.workspace import Workspace
 
 PUT_BACK_ROUNDS = 3
-"""Most rounds of putting boxes that fell out of the source area back onto the pile."""
+"""Most rounds of putting boxes that fell out of the source area, or came to rest against the robot or
+anything else outside the pile, back onto the pile."""
 DROP_BATCH = 4
 """Boxes let go together, at spots that do not overlap, before the pile is waited for and read again."""
 DROP_WAIT_MAX_S = 0.25
@@ -75,8 +76,9 @@ class Scene(Workspace):
         overlap; the next batch drops once the pile nearly rests (or `DROP_WAIT_MAX_S` passed), and a final
         settle waits for full rest. The pile stands well above the low walls (20 RAND boxes make one about
         0.8 m tall, as tall as the benchmark's own source layout), so a tower of it may still topple: boxes
-        whose centre then lies outside the area are put back onto the pile the same way, up to
-        `PUT_BACK_ROUNDS` times, as the person emptying the cartons would.
+        whose centre then lies outside the area, or that lean on the robot or its pedestal (`_in_pile`),
+        are put back onto the pile the same way, up to `PUT_BACK_ROUNDS` times, as the person emptying
+        the cartons would.
         """
         sizes = self._checked_sizes(sizes_units)
         area = self.config.source
