@@ -61,11 +61,11 @@ class PlanScene:
 
     def overhanging(self, over: frozenset[str], depth_m: float) -> str | None:
         """The first of the obstacles ``over`` (lying over the target) whose top view overlaps the target's
-        by more than ``depth_m`` at detected sizes, or None: the paper's movement block, which holds the
-        target down whatever the straight lift out of the pile meets first (a wall a millimetre away)."""
-        target = Obstacle(self.target.name, self.target.world_T_box, self.target.size_m)
-        return next((ob.name for ob in self.detected if ob.name in over and top_views_overlap(ob, target, depth_m)),
-                    None)
+        by more than ``depth_m`` (they at detected sizes, the target with its margin), or None: the paper's
+        movement block, which holds the target down whatever the straight lift out of the pile meets first
+        (a wall a millimetre away)."""
+        return next((ob.name for ob in self.detected
+                     if ob.name in over and top_views_overlap(ob, self.target, depth_m)), None)
 
     def leaning_over(self, depth_m: float) -> str | None:
         """The first box with part of it over the target's top view (shrunk by ``depth_m``) and all of that
