@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from tapnet_policy.baselines import GreedyEMS, LowestTop, RandomPolicy
+from tapnet_policy.baselines import GreedyEMS, LowestTop, MaxContact, RandomPolicy
 from tapnet_policy.env import EnvConfig, TapEnv
 from tapnet_policy.instances import Instance, make_instances
 from tapnet_policy.metrics import episode_metrics
@@ -94,7 +94,7 @@ def test_env__observation_shapes():
 @pytest.mark.parametrize("target", list(Target))
 def test_env__every_policy_packs_only_valid_stable_boxes(target):
     env = TapEnv(EnvConfig(target=target))
-    for policy in (GreedyEMS(), LowestTop(), RandomPolicy(3)):
+    for policy in (GreedyEMS(), MaxContact(), LowestTop(), RandomPolicy(3)):
         for inst in make_instances("rand", 2, 20, 5):
             run(env, inst, policy)
             m = env.metrics()

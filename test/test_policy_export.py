@@ -10,7 +10,7 @@ from tapnet_policy.bench import run_benchmark
 from tapnet_policy.env import EnvConfig, TapEnv
 from tapnet_policy.export import META_FILE, export_actor, read_manifest
 from tapnet_policy.export import main as export_main
-from tapnet_policy.features import collate
+from tapnet_policy.features import LAYOUT_VERSION, PAIR_FEATURES_OF_LAYOUT, collate
 from tapnet_policy.instances import make_instances
 from tapnet_policy.learned import NetworkPolicy, argmax_pair
 from tapnet_policy.network import Actor, NetworkConfig, TapNetPP
@@ -47,7 +47,7 @@ def test_export__scripted_actor_picks_the_eager_action_on_100_states(exported):
 def test_export__manifest_lists_the_model_with_its_layout(exported):
     _, path = exported
     entry = read_manifest(str(path.parent / "manifest.json"))["models"]["tapnet-pp-test.pt"]
-    assert entry["layout_version"] == 1 and entry["setting"]["target"] == "multi-last"
+    assert entry["layout_version"] == LAYOUT_VERSION and entry["setting"]["target"] == "multi-last"
     assert load_policy(str(path)).meta.items() <= entry.items()
 
 
@@ -69,6 +69,25 @@ def test_load_policy__other_layout_is_refused(exported, tmp_path):
     torch.jit.script(Actor(net)).save(str(path), _extra_files={META_FILE: json.dumps({"layout_version": 0})})
     with pytest.raises(ModelFileError, match="observation layout 0"):
         load_policy(str(path))
+
+
+def test_load_policy__layout_1_model_reads_only_its_own_pair_features(tmp_path):
+    """Layout 2 appended the contact features; a layout-1 model (its rest MLP six inputs wide) is
+    served the first six, and fine-tuning it starts from exactly its choices."""
+    torch.manual_seed(6)
+    old = TapNetPP(NetworkConfig()).eval()
+    width = PAIR_FEATURES_OF_LAYOUT[1]
+    old.rest[0] = torch.nn.Linear(width, old.rest[0].out_features)
+    path = tmp_path / "layout1.pt"
+    torch.jit.script(Actor(old)).save(str(path), _extra_files={META_FILE: json.dumps({"layout_version": 1})})
+    states = seeded_states(8, n_boxes=12, seed=2)
+    x = collate(states)
+    with torch.no_grad():
+        expected = Actor(old)(**{**x, "pairs": x["pairs"][..., :width]})
+        torch.testing.assert_close(load_policy(str(path))(**x), expected)
+        tuned = TapNetPP(NetworkConfig()).eval()
+        tuned.load_state_dict(exported_weights(str(path)))
+        torch.testing.assert_close(Actor(tuned)(**x), expected)
 
 
 def test_load_policy__file_without_metadata_is_refused(exported, tmp_path):
@@ -124,7 +143,7 @@ def test_export_main__benchmarks_the_model_into_its_manifest_entry(exported, cap
     entry = read_manifest(str(path.parent / "manifest.json"))["models"]["tapnet-pp-test.pt"]
     assert entry["benchmark"]["instances"] == "make_instances('rand', 1, 12, seed=0)"
     assert entry["benchmark"]["summary"]["packed"]["mean"] == 12.0
-    assert entry["layout_version"] == 1
+    assert entry["layout_version"] == LAYOUT_VERSION
 
 
 @pytest.mark.parametrize("target", ["single", "multi-last"])

@@ -6,6 +6,7 @@ import pytest
 import torch
 
 from tapnet_policy import expert_iteration, ppo
+from tapnet_policy.baselines import MaxContact
 from tapnet_policy.env import EnvConfig, TapEnv
 from tapnet_policy.env_pool import EnvPool
 from tapnet_policy.generators import generate, source_layout
@@ -78,10 +79,12 @@ def test_tapnet_train__smoke_run_writes_checkpoint_log_curve_and_export_then_res
     assert load_policy(str(model)).meta["ppo_updates"] == 2
     with open(run / "log.csv", "a", newline="") as f:  # logged after the checkpoint, then a crash
         csv.DictWriter(f, ppo.LOG_FIELDS).writerow({"phase": "ppo", "update": 3, "minutes": 9})
-    assert ppo.main(common + ["--max-updates", "3", "--resume"]) == 0
+    assert ppo.main(common + ["--max-updates", "3", "--resume", "--learning-rate", "1e-4"]) == 0
     with open(run / "log.csv", newline="") as f:
         rows = [r for r in csv.DictReader(f) if r["phase"] == "ppo"]
     assert [int(r["update"]) for r in rows] == [1, 2, 3]
+    saved = torch.load(run / "checkpoint.pt", weights_only=False)["optimizer"]["param_groups"]
+    assert [g["lr"] for g in saved] == [1e-4]  # the resume's step size, not the first run's
     assert rows[1]["val_C"] and float(rows[1]["val_C"]) > 0
 
 
@@ -126,3 +129,16 @@ def test_args__distillation_needs_pair_actions_and_a_budget_inside_the_run():
         ppo.Args(distill_minutes=5, minutes=5)
     with pytest.raises(ValueError, match="is not one of"):
         ppo.Args(action="ems")
+
+
+def test_args__behaviour_cloning_teacher_is_a_known_heuristic_the_action_can_follow():
+    with pytest.raises(ValueError, match="is not one of"):
+        ppo.Args(bc_teacher="best-fit")
+    with pytest.raises(ValueError, match="can only clone greedy-ems"):
+        ppo.Args(action="state", bc_teacher="max-contact")
+
+
+def test_env_pool__expert_is_the_named_heuristic():
+    pool = EnvPool("rand", 8, EnvConfig(), num_envs=2, num_workers=0, seed=3, expert="max-contact")
+    pool.reset()
+    assert pool.expert_actions() == [MaxContact().select(env) for env in pool._local.envs]

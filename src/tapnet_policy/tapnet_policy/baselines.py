@@ -1,4 +1,4 @@
-"""Heuristic packing policies: the paper's Greedy EMS baseline (sec. 4.2), lowest-top and random.
+"""Heuristic packing policies: the paper's Greedy EMS baseline (sec. 4.2), max-contact, lowest-top, random.
 
 A policy maps the environment's current state to a valid pair ``(j, k)``. All of them choose among
 the same valid pairs as the learned policy, so they never place a box unstably.
@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .contact import pair_contacts
 from .env import TapEnv
 
 
@@ -73,6 +74,23 @@ class GreedyEMS:
         return _best(j, k, -key["step_C"], key["top"], key["z"], key["x"], key["y"], j, k)
 
 
+class MaxContact:
+    """The valid pair whose box touches the most: bottom plus side contact area, walls included
+    (:mod:`tapnet_policy.contact`); ties to the lowest resulting top, then the DBL corner.
+
+    Beyond the paper: a snug placement leaves no gap too thin for any later box, which is where a
+    stability-checked packing loses its volume. It also serves as the behaviour-cloning teacher.
+    """
+
+    name = "max-contact"
+
+    def select(self, env: TapEnv) -> tuple[int, int]:
+        j, k = valid_pairs(env)
+        key = placement_keys(env, j, k)
+        bottom, side = pair_contacts(env, j, k)
+        return _best(j, k, -(bottom + side), key["top"], key["z"], key["x"], key["y"], j, k)
+
+
 class LowestTop:
     """The valid pair whose box top ends lowest; ties to the larger box, then the DBL corner."""
 
@@ -96,3 +114,8 @@ class RandomPolicy:
         j, k = valid_pairs(env)
         pick = self.rng.integers(len(j))
         return int(j[pick]), int(k[pick])
+
+
+HEURISTICS = {"greedy-ems": GreedyEMS, "max-contact": MaxContact, "lowest-top": LowestTop,
+              "random": RandomPolicy}
+"""The heuristics by their policy names (``random`` takes a seed)."""

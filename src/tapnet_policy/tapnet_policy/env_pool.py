@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from .baselines import GreedyEMS
+from .baselines import HEURISTICS
 from .env import EnvConfig, TapEnv
 from .features import Features, features
 from .generators import generate, source_layout
@@ -42,12 +42,12 @@ class _Envs:
     """The environments of one worker."""
 
     def __init__(self, kind: str, n_boxes: int, config: EnvConfig, seeds: list[tuple[int, ...]],
-                 action: str):
+                 action: str, expert: str):
         self.kind, self.n_boxes, self.action = kind, n_boxes, action
         self.envs = [TapEnv(config) for _ in seeds]
         self.rngs = [np.random.default_rng(list(s)) for s in seeds]
         self.episodes = 0
-        self.expert = GreedyEMS()
+        self.expert = HEURISTICS[expert]()
 
     def _new_episode(self, e: int) -> Features:
         sizes = generate(self.kind, self.n_boxes, self.rngs[e])
@@ -75,9 +75,9 @@ class _Envs:
         return out
 
 
-def _worker(pipe, kind, n_boxes, config, seeds, action) -> None:
+def _worker(pipe, kind, n_boxes, config, seeds, action, expert) -> None:
     torch.set_num_threads(1)
-    envs = _Envs(kind, n_boxes, config, seeds, action)
+    envs = _Envs(kind, n_boxes, config, seeds, action, expert)
     while True:
         command, payload = pipe.recv()
         if command == "close":
@@ -90,14 +90,15 @@ class EnvPool:
 
     Environment ``e`` draws its instances from ``np.random.default_rng([seed, 7, e])``, so a run is
     reproducible whatever the number of workers. ``action`` is the features' (see
-    :data:`tapnet_policy.features.ACTIONS`).
+    :data:`tapnet_policy.features.ACTIONS`); ``expert`` names the heuristic of
+    :meth:`expert_actions` (:data:`tapnet_policy.baselines.HEURISTICS`).
     """
 
     def __init__(self, kind: str, n_boxes: int, config: EnvConfig, num_envs: int, num_workers: int,
-                 seed: int, action: str = "pair"):
+                 seed: int, action: str = "pair", expert: str = "greedy-ems"):
         seeds = [(seed, 7, e) for e in range(num_envs)]
         if num_workers == 0:
-            self._local = _Envs(kind, n_boxes, config, seeds, action)
+            self._local = _Envs(kind, n_boxes, config, seeds, action, expert)
             return
         self._local = None
         chunks = np.array_split(np.arange(num_envs), num_workers)
@@ -106,7 +107,8 @@ class EnvPool:
         for chunk in chunks:
             ours, theirs = context.Pipe()
             proc = context.Process(target=_worker, daemon=True,
-                                   args=(theirs, kind, n_boxes, config, [seeds[e] for e in chunk], action))
+                                   args=(theirs, kind, n_boxes, config, [seeds[e] for e in chunk], action,
+                                         expert))
             proc.start()
             self._pipes.append(ours)
             self._procs.append(proc)
@@ -127,7 +129,7 @@ class EnvPool:
         return self._call("reset")
 
     def expert_actions(self) -> list[tuple[int, int]]:
-        """The Greedy EMS pair ``(j, k)`` of every environment's current state."""
+        """The expert heuristic's pair ``(j, k)`` for every environment's current state."""
         return self._call("expert_actions")
 
     def step(self, actions: list[tuple[int, int]]) -> list[Transition]:

@@ -17,9 +17,10 @@ import torch
 from tapnet_perception.boxes import N_STATES
 
 from .baselines import greedy_ems_of_each_state
+from .contact import pair_contacts
 from .env import TapEnv
 
-LAYOUT_VERSION = 1
+LAYOUT_VERSION = 2
 """Version of the feature layout below; bump it whenever a field or its meaning changes."""
 
 GLOBAL_FEATURES = 4
@@ -33,9 +34,14 @@ STATE_FEATURES = 7
 """``[b_j / container (3), accessible, vertical axis one-hot (3)]``."""
 EMS_FEATURES = 8
 """``[E_k / container (6), in the newest container, containers opened after it / 4]``."""
-PAIR_FEATURES = 6
+PAIR_FEATURES = 9
 """``[z_rest / H, top / H, (z_rest - EMS bottom) / H, container top after the placement / H,
-box volume / V_t, container's packed volume / V_t]``: what the step compactness is made of."""
+box volume / V_t, container's packed volume / V_t]`` (what the step compactness is made of), then
+the contact of :mod:`tapnet_policy.contact`: ``[bottom contact / footprint, side contact / side
+area, (bottom + side contact) / (L W)]`` (zero on invalid pairs)."""
+PAIR_FEATURES_OF_LAYOUT = {1: 6, LAYOUT_VERSION: PAIR_FEATURES}
+"""Pair features each layout reads. Layout 2 only appended the three contact features to layout
+1's, so a layout-1 model is served the first six (:mod:`tapnet_policy.policy_io`)."""
 
 
 @dataclass(frozen=True)
@@ -109,13 +115,20 @@ def features(env: TapEnv, action: str = "pair") -> Features:
     highest = np.array([c.heightmap.max() for c in env.containers], np.float32)[obs.ems_container]
     packed = np.array([c.packed_volume for c in env.containers], np.float32)[obs.ems_container]
     shape = z.shape
-    pairs = np.stack([z / size[2], top / size[2], (z - obs.ems[None, :, 2]) / size[2],
-                      np.maximum(top, highest[None]) / size[2],
-                      np.broadcast_to(b.prod(axis=1, keepdims=True) / volume, shape),
-                      np.broadcast_to(packed[None] / volume, shape)], axis=-1)
+    pairs = np.zeros(shape + (PAIR_FEATURES,), np.float32)
+    pairs[..., :6] = np.stack([z / size[2], top / size[2], (z - obs.ems[None, :, 2]) / size[2],
+                               np.maximum(top, highest[None]) / size[2],
+                               np.broadcast_to(b.prod(axis=1, keepdims=True) / volume, shape),
+                               np.broadcast_to(packed[None] / volume, shape)], axis=-1)
+    r, k = np.nonzero(obs.valid[rows])
+    bottom, side = pair_contacts(env, rows[r], k)
+    ext = b[r]
+    pairs[r, k, 6] = bottom / (ext[:, 0] * ext[:, 1])
+    pairs[r, k, 7] = side / (2 * ext[:, 2] * (ext[:, 0] + ext[:, 1]))
+    pairs[r, k, 8] = (bottom + side) / (size[0] * size[1])
     return Features(boxes=boxes.astype(np.float32), precedence=prec.astype(np.float32),
                     states=states, box_index=np.repeat(np.arange(nb), N_STATES),
-                    ems=ems.astype(np.float32), pairs=pairs.astype(np.float32),
+                    ems=ems.astype(np.float32), pairs=pairs,
                     valid=(obs.valid if action == "pair" else greedy_ems_of_each_state(env))[rows],
                     global_=global_, state_index=rows)
 

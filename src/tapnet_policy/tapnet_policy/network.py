@@ -17,7 +17,8 @@ Inputs are the padded batch of :func:`tapnet_policy.features.collate` (``B`` sta
   ``F_jk = sigmoid(<MLP(S_j), MLP(T_k)> / sqrt(D))``, logits ``M ⊙ F`` on valid pairs and ``-inf``
   elsewhere, so ``softmax`` gives invalid pairs probability exactly zero (the paper's ``⊙ V``).
   Beyond the paper, an optional rest term adds a small MLP of the pair's features to ``M``: where
-  the box comes to rest (our EMS bottom is not always that) and what the container holds then.
+  the box comes to rest (our EMS bottom is not always that), what the container holds then, and
+  how much of the box would touch the walls and other boxes (:mod:`tapnet_policy.contact`).
 - critic: masked means of the box embeddings and of ``T`` with the global features -> MLP -> value.
   It reads the same precedence-aware embeddings as the actor.
 """
@@ -55,7 +56,8 @@ class NetworkConfig:
     each other blind to who blocks whom, and precedence reaches the network only through the
     accessibility flags, the blocker counts and the validity mask)."""
     rest_term: bool = True
-    """Add the pair-feature MLP (resting height, fill) to the matching score (beyond the paper)."""
+    """Add the pair-feature MLP (resting height, fill, contact) to the matching score (beyond the
+    paper)."""
 
 
 def mlp(sizes: list[int]) -> nn.Sequential:

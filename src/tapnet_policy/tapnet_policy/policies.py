@@ -1,6 +1,6 @@
 """Policy names as the benchmark and the nodes take them: ``NAME`` or ``NAME:ARTIFACT``.
 
-- ``greedy-ems``, ``lowest-top``, ``random``: the heuristics of :mod:`tapnet_policy.baselines`.
+- ``greedy-ems``, ``max-contact``, ``lowest-top``, ``random``: the heuristics of :mod:`tapnet_policy.baselines`.
 - ``tapnet++:PATH``: the exported TAP-Net++ actor at ``PATH``, argmax decoding.
 - ``tapnet++``: the shipped model of ``models/manifest.json`` trained for the requested source kind
   and target setting (both must then be given).
@@ -14,7 +14,7 @@ from __future__ import annotations
 import os
 from typing import Protocol
 
-from .baselines import GreedyEMS, LowestTop, RandomPolicy
+from .baselines import HEURISTICS
 from .env import TapEnv
 from .export import read_manifest
 from .learned import NetworkPolicy
@@ -31,7 +31,6 @@ class Policy(Protocol):
     def select(self, env: TapEnv) -> tuple[int, int]: ...
 
 
-HEURISTICS = {"greedy-ems": GreedyEMS, "lowest-top": LowestTop, "random": RandomPolicy}
 LEARNED = {"tapnet++": "pair", "tapnet++-search": "pair", "tapnet": "state"}
 """Learned policy names and the action their model must have been trained for."""
 SEARCH_BUDGET = 4

@@ -13,7 +13,7 @@ import warnings
 import torch
 
 from .export import META_FILE
-from .features import LAYOUT_VERSION
+from .features import LAYOUT_VERSION, PAIR_FEATURES_OF_LAYOUT
 
 
 class ModelFileError(ValueError):
@@ -21,13 +21,18 @@ class ModelFileError(ValueError):
 
 
 class LoadedActor:
-    """An exported actor: ``actor(**collate(batch)) -> (B, Ns * M)`` logits; ``meta`` its metadata."""
+    """An exported actor: ``actor(**collate(batch)) -> (B, Ns * M)`` logits; ``meta`` its metadata.
+
+    A model of an earlier layout that this code still serves reads only its own pair features.
+    """
 
     def __init__(self, module, meta: dict):
         self._module = module
         self.meta = meta
+        self._pair_features = PAIR_FEATURES_OF_LAYOUT[meta["layout_version"]]
 
     def __call__(self, **batch) -> torch.Tensor:
+        batch["pairs"] = batch["pairs"][..., :self._pair_features]
         return self._module(**batch)
 
 
@@ -47,15 +52,24 @@ def load_policy(path: str) -> LoadedActor:
     except json.JSONDecodeError:
         raise ModelFileError(f"{path}: has no {META_FILE} metadata; not exported by tapnet_policy.export")
     version = meta.get("layout_version")
-    if version != LAYOUT_VERSION:
-        raise ModelFileError(f"{path}: made for observation layout {version}, this code reads layout "
-                             f"{LAYOUT_VERSION}; retrain or use a matching tapnet_policy")
+    if version not in PAIR_FEATURES_OF_LAYOUT:
+        raise ModelFileError(f"{path}: made for observation layout {version}, this code reads layouts "
+                             f"{sorted(PAIR_FEATURES_OF_LAYOUT)} (current {LAYOUT_VERSION}); retrain "
+                             f"or use a matching tapnet_policy")
     module.eval()
     return LoadedActor(module, meta)
 
 
 def exported_weights(path: str) -> dict:
     """The full network's state dict (actor and critic) inside the exported model at ``path``,
-    for fine-tuning; ``ModelFileError`` as :func:`load_policy`."""
-    actor = load_policy(path)._module
-    return {name.removeprefix("net."): value for name, value in actor.state_dict().items()}
+    for fine-tuning; ``ModelFileError`` as :func:`load_policy`.
+
+    A model of an earlier layout gets zero weights for the pair features it never read, so the
+    fine-tuning starts from exactly the old model's choices.
+    """
+    loaded = load_policy(path)
+    weights = {name.removeprefix("net."): value for name, value in loaded._module.state_dict().items()}
+    first = weights["rest.0.weight"]
+    missing = PAIR_FEATURES_OF_LAYOUT[LAYOUT_VERSION] - first.shape[1]
+    weights["rest.0.weight"] = torch.cat([first, first.new_zeros(first.shape[0], missing)], dim=1)
+    return weights

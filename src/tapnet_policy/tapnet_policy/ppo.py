@@ -6,8 +6,9 @@ reward is the paper's final compactness ``C``, handed out as the exactly equival
 random instance; a fixed seeded validation set is packed with argmax decoding every ``eval_every``
 updates, and the model with the best validation ``C`` is kept as ``best.pt``.
 
-Optionally the run starts by behaviour cloning Greedy EMS for ``bc_minutes`` (cross-entropy on its
-choices), which gives PPO a policy at the heuristic's level to improve on.
+Optionally the run starts by behaviour cloning a heuristic (``bc_teacher``: Greedy EMS or
+Max-contact) for ``bc_minutes`` (cross-entropy on its choices), which gives PPO a policy at the
+heuristic's level to improve on.
 
 Writes into ``run_dir``: ``checkpoint.pt`` (for ``--resume``), ``best.pt``, ``log.csv``, ``curve.png``;
 with ``--export`` the best actor as TorchScript plus its entry in the folder's ``manifest.json``.
@@ -27,6 +28,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from .baselines import HEURISTICS
 from .bench import run_benchmark
 from .env import EnvConfig
 from . import expert_iteration
@@ -65,7 +67,7 @@ class Args:
     gae_lambda: float = 0.95
     """GAE lambda."""
     learning_rate: float = 3e-4
-    """Adam step size (PPO and behaviour cloning)."""
+    """Adam step size (PPO and behaviour cloning); a resume takes the one it is given."""
     update_epochs: int = 4
     """Passes over each batch."""
     minibatch_size: int = 128
@@ -79,7 +81,11 @@ class Args:
     max_grad_norm: float = 0.5
     """Gradient norm clip."""
     bc_minutes: float = 0.0
-    """Behaviour cloning of Greedy EMS before PPO, minutes (0: none)."""
+    """Behaviour cloning of ``bc_teacher`` before PPO, minutes (0: none)."""
+    bc_teacher: str = "greedy-ems"
+    """The heuristic behaviour cloning imitates, e.g. ``greedy-ems`` or ``max-contact``
+    (:data:`tapnet_policy.baselines.HEURISTICS`; the TAP-Net baseline can only imitate Greedy EMS,
+    whose placement rule it is bound to)."""
     distill_minutes: float = 0.0
     """Search distillation after PPO, minutes, out of ``minutes`` (0: none; see
     :mod:`tapnet_policy.expert_iteration`)."""
@@ -127,6 +133,10 @@ class Args:
     def __post_init__(self):
         if self.action not in ACTIONS:
             raise ValueError(f"--action {self.action!r} is not one of {ACTIONS}")
+        if self.bc_teacher not in HEURISTICS:
+            raise ValueError(f"--bc-teacher {self.bc_teacher!r} is not one of {sorted(HEURISTICS)}")
+        if self.action == "state" and self.bc_teacher != "greedy-ems":
+            raise ValueError("the TAP-Net baseline places by the Greedy EMS rule: it can only clone greedy-ems")
         if self.action == "state" and self.distill_minutes > 0:
             raise ValueError("search distillation ranks (box state, EMS) pairs; it needs --action pair")
         if not 0 <= self.distill_minutes < self.minutes:
@@ -184,7 +194,7 @@ def minibatches(size: int, args: Args):
 
 
 def behaviour_clone(net, optimizer, pool: EnvPool, args: Args, deadline: float, log) -> None:
-    """Cross-entropy on Greedy EMS's choices, on batches of its own trajectories, until ``deadline``."""
+    """Cross-entropy on the teacher's choices, on batches of its own trajectories, until ``deadline``."""
     feats = pool.reset()
     rounds = 0
     while time.time() < deadline and (args.max_updates == 0 or rounds < args.max_updates):
@@ -311,6 +321,8 @@ def train(args: Args, argv: list[str] | None = None) -> dict:
         ckpt = torch.load(paths["checkpoint.pt"], weights_only=False)
         net.load_state_dict(ckpt["model"])
         optimizer.load_state_dict(ckpt["optimizer"])
+        for group in optimizer.param_groups:  # the saved state holds the old run's step size
+            group["lr"] = args.learning_rate
         state.update(ckpt["state"])
     state["commands"] = state["commands"] + [
         "tapnet-train " + " ".join(shlex.quote(a) for a in (sys.argv[1:] if argv is None else argv))]
@@ -341,7 +353,7 @@ def train(args: Args, argv: list[str] | None = None) -> dict:
 
     val_set = make_instances(args.source, args.eval_instances, args.boxes, args.eval_seed)
     pool = EnvPool(args.source, args.boxes, args.env_config, args.num_envs,
-                   args.num_workers, args.seed, args.action)
+                   args.num_workers, args.seed, args.action, args.bc_teacher)
     try:
         if args.bc_minutes > 0 and not state["bc_done"]:
             behaviour_clone(net, optimizer, pool, args, min(deadline, start + 60 * args.bc_minutes), log)
@@ -405,7 +417,8 @@ def train(args: Args, argv: list[str] | None = None) -> dict:
             "setting": {"source": args.source, "target": args.target.value, "boxes": args.boxes},
             "command": " && ".join(state["commands"]),
             "seed": args.seed, "training_minutes": round(state["minutes"], 2),
-            "behaviour_cloning_minutes": args.bc_minutes, "ppo_updates": state["update"],
+            "behaviour_cloning_minutes": args.bc_minutes, "behaviour_cloning_teacher": args.bc_teacher,
+            "ppo_updates": state["update"],
             "ppo_transitions": state["steps"], "distill_minutes": args.distill_minutes,
             "distill_k": args.distill_k, "distill_rounds": state["distill_rounds"],
             "distill_states": state["distill_samples"], "validation": state["best"],
