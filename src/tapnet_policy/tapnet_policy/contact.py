@@ -11,8 +11,8 @@ For a box with footprint corner ``(x, y)``, extent ``(sx, sy, sz)``, resting at 
 - bottom contact: the footprint cells whose height is exactly ``z`` (the box sits on them);
 - side contact: along each of the four sides, a container wall touches the whole side; else each
   neighbouring column of height ``h`` touches ``clip(min(h, z + sz) - z, 0, sz)`` of it. The height map
-  only knows tops, so a neighbour that overhangs a gap counts as touching down to ``z``; boxes in
-  this environment always rest on their highest support cell, so such gaps are rare and shallow.
+  only knows tops, so a neighbour that overhangs a gap counts as touching down to ``z``: an
+  overestimate there, accepted because the height map is all the container state holds.
 """
 from __future__ import annotations
 
