@@ -120,7 +120,8 @@ def features(env: TapEnv, action: str = "pair") -> Features:
                                np.maximum(top, highest[None]) / size[2],
                                np.broadcast_to(b.prod(axis=1, keepdims=True) / volume, shape),
                                np.broadcast_to(packed[None] / volume, shape)], axis=-1)
-    r, k = np.nonzero(obs.valid[rows])
+    valid = (obs.valid if action == "pair" else greedy_ems_of_each_state(env))[rows]
+    r, k = np.nonzero(valid)
     bottom, side = pair_contacts(env, rows[r], k)
     ext = b[r]
     pairs[r, k, 6] = bottom / (ext[:, 0] * ext[:, 1])
@@ -129,8 +130,7 @@ def features(env: TapEnv, action: str = "pair") -> Features:
     return Features(boxes=boxes.astype(np.float32), precedence=prec.astype(np.float32),
                     states=states, box_index=np.repeat(np.arange(nb), N_STATES),
                     ems=ems.astype(np.float32), pairs=pairs,
-                    valid=(obs.valid if action == "pair" else greedy_ems_of_each_state(env))[rows],
-                    global_=global_, state_index=rows)
+                    valid=valid, global_=global_, state_index=rows)
 
 
 def collate(batch: list[Features]) -> dict[str, torch.Tensor]:

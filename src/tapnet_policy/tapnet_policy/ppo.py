@@ -6,7 +6,7 @@ reward is the paper's final compactness ``C``, handed out as the exactly equival
 random instance; a fixed seeded validation set is packed with argmax decoding every ``eval_every``
 updates, and the model with the best validation ``C`` is kept as ``best.pt``.
 
-Optionally the run starts by behaviour cloning a heuristic (``bc_teacher``: Greedy EMS or
+Optionally the run starts by behaviour cloning a heuristic (``bc_teacher``, e.g. Greedy EMS or
 Max-contact) for ``bc_minutes`` (cross-entropy on its choices), which gives PPO a policy at the
 heuristic's level to improve on.
 
