@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import torch
 
-from tapnet_policy import expert_iteration, ppo
+from tapnet_policy import expert_iteration, group_advantage, ppo
 from tapnet_policy.baselines import MaxContact
 from tapnet_policy.env import EnvConfig, TapEnv
 from tapnet_policy.env_pool import EnvPool
@@ -142,3 +142,54 @@ def test_env_pool__expert_is_the_named_heuristic():
     pool = EnvPool("rand", 8, EnvConfig(), num_envs=2, num_workers=0, seed=3, expert="max-contact")
     pool.reset()
     assert pool.expert_actions() == [MaxContact().select(env) for env in pool._local.envs]
+
+
+def test_leave_one_out_advantages__each_episode_against_the_rest_of_its_group():
+    adv = group_advantage.leave_one_out_advantages(np.array([0.5, 0.7, 0.9, 0.6, 0.6, 0.6]), 3)
+    np.testing.assert_allclose(adv, [-0.3, 0.0, 0.3, 0.0, 0.0, 0.0], atol=1e-12)
+    with pytest.raises(ValueError, match="do not make groups of 4"):
+        group_advantage.leave_one_out_advantages(np.zeros(6), 4)
+    with pytest.raises(ValueError, match="at least 2"):
+        group_advantage.leave_one_out_advantages(np.zeros(6), 1)
+
+
+def test_group_rollout__groups_pack_one_instance_and_steps_carry_their_episode_advantage():
+    torch.manual_seed(0)
+    net = TapNetPP(NetworkConfig(dim=16, heads=2))
+    pool = EnvPool("rand", 6, EnvConfig(target=Target.SINGLE), num_envs=4, num_workers=0, seed=2)
+    first = pool.reset_instances(group_advantage.instance_keys(2, 0, 4, 2))
+    np.testing.assert_array_equal(first[0].boxes, first[1].boxes)
+    assert not np.array_equal(first[0].boxes, first[2].boxes)
+    r = group_advantage.group_rollout(net, pool, 4, 2, seed=2, update=0)
+    finals = np.array([f[0] for f in r["finals"]])
+    assert len(r["batch"]) == len(r["rows_k"]) == len(r["logprobs"]) == len(r["advantages"])
+    np.testing.assert_array_equal(r["batch"][0].boxes, first[0].boxes)  # the episode starts there
+    expected = group_advantage.leave_one_out_advantages(finals, 2)
+    np.testing.assert_allclose(expected.reshape(2, 2).sum(axis=1), 0, atol=1e-12)
+    # transitions run environment by environment: the first is env 0's first step, the last env 3's last
+    assert float(r["advantages"][0]) == pytest.approx(expected[0])
+    assert float(r["advantages"][-1]) == pytest.approx(expected[3])
+    assert float(r["returns"][0]) == pytest.approx(finals[0], rel=1e-5)  # return-to-go of step 0: C
+    for feats, (row, k) in zip(r["batch"], r["rows_k"]):
+        assert feats.valid[row, k]
+
+
+def test_args__group_advantage_needs_groups_that_divide_the_environments():
+    with pytest.raises(ValueError, match="must be at least 2 and divide"):
+        ppo.Args(advantage="group", num_envs=10, group_size=4)
+    with pytest.raises(ValueError, match="is not one of"):
+        ppo.Args(advantage="vtrace")
+
+
+def test_tapnet_train__group_advantage_run_logs_whole_episodes_and_records_it(tmp_path):
+    run, model = tmp_path / "run", tmp_path / "m.pt"
+    assert ppo.main(["--setting", "rand-single", "--boxes", "6", "--num-envs", "4", "--advantage", "group",
+                     "--group-size", "2", "--minibatch-size", "8", "--num-workers", "1",
+                     "--eval-every", "2", "--eval-instances", "2", "--run-dir", str(run),
+                     "--minutes", "2", "--max-updates", "2", "--export", str(model)]) == 0
+    with open(run / "log.csv", newline="") as f:
+        rows = [r for r in csv.DictReader(f) if r["phase"] == "ppo"]
+    assert len(rows) == 2 and all(0 < float(r["train_C"]) <= 1 for r in rows)
+    meta = load_policy(str(model)).meta
+    assert (meta["advantage"], meta["group_size"]) == ("group", 2)
+    assert meta["ppo_transitions"] == int(rows[-1]["steps"]) >= 2 * 4  # at least one box an episode

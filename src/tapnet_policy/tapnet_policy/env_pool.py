@@ -49,8 +49,8 @@ class _Envs:
         self.episodes = 0
         self.expert = HEURISTICS[expert]()
 
-    def _new_episode(self, e: int) -> Features:
-        sizes = generate(self.kind, self.n_boxes, self.rngs[e])
+    def _new_episode(self, e: int, rng: np.random.Generator | None = None) -> Features:
+        sizes = generate(self.kind, self.n_boxes, self.rngs[e] if rng is None else rng)
         self.envs[e].reset(Instance(f"train-{self.episodes}", sizes, source_layout(sizes)))
         self.episodes += 1
         return features(self.envs[e], self.action)
@@ -58,12 +58,19 @@ class _Envs:
     def reset(self) -> list[Features]:
         return [self._new_episode(e) for e in range(len(self.envs))]
 
+    def reset_instances(self, keys: list[tuple[int, ...]]) -> list[Features]:
+        return [self._new_episode(e, np.random.default_rng(list(key))) for e, key in enumerate(keys)]
+
     def expert_actions(self) -> list[tuple[int, int]]:
         return [self.expert.select(env) for env in self.envs]
 
-    def step(self, actions: list[tuple[int, int]]) -> list[Transition]:
+    def step(self, actions: list[tuple[int, int] | None]) -> list[Transition | None]:
         out = []
-        for e, (env, (j, k)) in enumerate(zip(self.envs, actions)):
+        for e, (env, action) in enumerate(zip(self.envs, actions)):
+            if action is None:
+                out.append(None)
+                continue
+            j, k = action
             before = env.metrics().C
             env.step(j, k)
             metrics = env.metrics()
@@ -128,12 +135,19 @@ class EnvPool:
         """Start an episode in every environment; the first states."""
         return self._call("reset")
 
+    def reset_instances(self, keys: list[tuple[int, ...]]) -> list[Features]:
+        """Start an episode in every environment on the instance drawn from
+        ``np.random.default_rng(keys[e])`` (equal keys: the same instance); the first states.
+        The environments' own instance streams are left where they were."""
+        return self._call("reset_instances", keys)
+
     def expert_actions(self) -> list[tuple[int, int]]:
         """The expert heuristic's pair ``(j, k)`` for every environment's current state."""
         return self._call("expert_actions")
 
-    def step(self, actions: list[tuple[int, int]]) -> list[Transition]:
-        """Step environment ``e`` with pair ``actions[e]``; finished episodes restart at once."""
+    def step(self, actions: list[tuple[int, int] | None]) -> list[Transition | None]:
+        """Step environment ``e`` with pair ``actions[e]`` (``None``: leave it, and get ``None``);
+        finished episodes restart at once."""
         return self._call("step", actions)
 
     def close(self) -> None:

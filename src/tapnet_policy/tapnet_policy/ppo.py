@@ -35,11 +35,16 @@ from . import expert_iteration
 from .env_pool import EnvPool
 from .export import export_actor
 from .features import ACTIONS, collate, flat_actions, to_pairs
+from .group_advantage import group_rollout
 from .instances import make_instances
 from .learned import NetworkPolicy
 from .network import Actor, NetworkConfig, TapNetPP
 from .policy_io import exported_weights
 from .settings import Target
+
+
+ADVANTAGES = ("gae", "group")
+"""How PPO estimates advantages (:attr:`Args.advantage`)."""
 
 
 @dataclass(frozen=True)
@@ -61,11 +66,19 @@ class Args:
     num_workers: int = 2
     """Worker processes stepping the environments (0: all in the trainer's process)."""
     rollout_steps: int = 16
-    """Steps per environment per update; the batch is ``num_envs * rollout_steps`` transitions."""
+    """Steps per environment per update with ``--advantage gae``; the batch is
+    ``num_envs * rollout_steps`` transitions."""
     gamma: float = 1.0
     """Discount; 1 keeps the return equal to the final ``C``."""
     gae_lambda: float = 0.95
     """GAE lambda."""
+    advantage: str = "gae"
+    """``gae``: the critic's GAE over ``rollout_steps`` steps of every environment; ``group``: every
+    update packs one sampled episode per environment, ``group_size`` environments to an instance,
+    and an episode's advantage is its ``C`` against the rest of its group
+    (:mod:`tapnet_policy.group_advantage`)."""
+    group_size: int = 8
+    """Environments packing the same instance with ``--advantage group``; divides ``num_envs``."""
     learning_rate: float = 3e-4
     """Adam step size (PPO and behaviour cloning); a resume takes the one it is given."""
     update_epochs: int = 4
@@ -131,6 +144,11 @@ class Args:
     """After training, export the best actor to this ``.pt`` path and add it to the manifest."""
 
     def __post_init__(self):
+        if self.advantage not in ADVANTAGES:
+            raise ValueError(f"--advantage {self.advantage!r} is not one of {ADVANTAGES}")
+        if self.advantage == "group" and (self.group_size < 2 or self.num_envs % self.group_size):
+            raise ValueError(f"--group-size {self.group_size} must be at least 2 and divide "
+                             f"--num-envs {self.num_envs}")
         if self.action not in ACTIONS:
             raise ValueError(f"--action {self.action!r} is not one of {ACTIONS}")
         if self.bc_teacher not in HEURISTICS:
@@ -153,10 +171,6 @@ class Args:
     @property
     def env_config(self) -> EnvConfig:
         return EnvConfig(target=self.target, constrained_ems=self.constrained_ems)
-
-    @property
-    def batch_size(self) -> int:
-        return self.num_envs * self.rollout_steps
 
 
 LOG_FIELDS = ["phase", "update", "steps", "minutes", "train_C", "loss", "value_loss", "entropy",
@@ -262,6 +276,38 @@ def gae(rewards, values, dones, last_value, gamma, lam):
     return advantages, advantages + values
 
 
+def gae_rollout(net, pool: EnvPool, feats: list, args: Args) -> dict:
+    """``rollout_steps`` sampled steps of every environment from ``feats``, with GAE advantages.
+
+    Returns the transitions flattened over steps and environments (``batch``, ``rows_k``,
+    ``logprobs``, ``advantages``, ``returns``), the ``C`` of the episodes that ended (``finals``) and
+    the states to continue from (``next_features``).
+    """
+    batch, rows_k, logprobs, values, rewards, dones, finals = [], [], [], [], [], [], []
+    for _ in range(args.rollout_steps):
+        with torch.no_grad():
+            logits, value = net(**collate(feats))
+        dist = torch.distributions.Categorical(logits=logits)  # -inf pairs are never drawn
+        flat = dist.sample()
+        logprobs.append(dist.log_prob(flat))
+        step_rows_k, env_actions = to_pairs(flat, feats)
+        batch += feats
+        rows_k += step_rows_k
+        values.append(value)
+        transitions = pool.step(env_actions)
+        feats = [t.features for t in transitions]
+        rewards.append(torch.tensor([t.reward for t in transitions], dtype=torch.float32))
+        dones.append(torch.tensor([float(t.done) for t in transitions]))
+        finals += [t.final[0] for t in transitions if t.final]
+    with torch.no_grad():
+        _, last_value = net(**collate(feats))
+    advantages, returns = gae(torch.stack(rewards), torch.stack(values), torch.stack(dones),
+                              last_value, args.gamma, args.gae_lambda)
+    return {"batch": batch, "rows_k": rows_k, "logprobs": torch.cat(logprobs),
+            "advantages": advantages.flatten(), "returns": returns.flatten(), "finals": finals,
+            "next_features": feats}
+
+
 CURVES = (("ppo", "train_C", "PPO episodes (sampled)"),
           ("distill", "train_C", "distillation episodes (argmax)"),
           ("distill", "search_C", "distillation episodes (search)"),
@@ -363,30 +409,16 @@ def train(args: Args, argv: list[str] | None = None) -> dict:
                         desc=f"ppo {args.setting}")
         while (time.time() < ppo_deadline and state["distill_rounds"] == 0
                and (args.max_updates == 0 or state["update"] < args.max_updates)):
-            batch, rows_k, logprobs, values, rewards, dones, finals = [], [], [], [], [], [], []
-            for _ in range(args.rollout_steps):
-                with torch.no_grad():
-                    logits, value = net(**collate(feats))
-                dist = torch.distributions.Categorical(logits=logits)  # -inf pairs are never drawn
-                flat = dist.sample()
-                logprobs.append(dist.log_prob(flat))
-                step_rows_k, env_actions = to_pairs(flat, feats)
-                batch += feats
-                rows_k += step_rows_k
-                values.append(value)
-                transitions = pool.step(env_actions)
-                feats = [t.features for t in transitions]
-                rewards.append(torch.tensor([t.reward for t in transitions], dtype=torch.float32))
-                dones.append(torch.tensor([float(t.done) for t in transitions]))
-                finals += [t.final[0] for t in transitions if t.final]
-            with torch.no_grad():
-                _, last_value = net(**collate(feats))
-            advantages, returns = gae(torch.stack(rewards), torch.stack(values), torch.stack(dones),
-                                      last_value, args.gamma, args.gae_lambda)
-            stats = ppo_update(net, optimizer, batch, rows_k, torch.cat(logprobs), advantages.flatten(),
-                               returns.flatten(), args)
+            if args.advantage == "group":
+                r = group_rollout(net, pool, args.num_envs, args.group_size, args.seed, state["update"])
+                finals = [f[0] for f in r["finals"]]
+            else:
+                r = gae_rollout(net, pool, feats, args)
+                feats, finals = r["next_features"], r["finals"]
+            stats = ppo_update(net, optimizer, r["batch"], r["rows_k"], r["logprobs"], r["advantages"],
+                               r["returns"], args)
             state["update"] += 1
-            state["steps"] += args.batch_size
+            state["steps"] += len(r["batch"])
             row = {"phase": "ppo", "update": state["update"], "steps": state["steps"],
                    "train_C": f"{np.mean(finals):.4f}" if finals else "", **stats}
             if state["update"] % args.eval_every == 0:
@@ -419,7 +451,9 @@ def train(args: Args, argv: list[str] | None = None) -> dict:
             "seed": args.seed, "training_minutes": round(state["minutes"], 2),
             "behaviour_cloning_minutes": args.bc_minutes, "behaviour_cloning_teacher": args.bc_teacher,
             "ppo_updates": state["update"],
-            "ppo_transitions": state["steps"], "distill_minutes": args.distill_minutes,
+            "ppo_transitions": state["steps"], "advantage": args.advantage,
+            "group_size": args.group_size if args.advantage == "group" else None,
+            "distill_minutes": args.distill_minutes,
             "distill_k": args.distill_k, "distill_rounds": state["distill_rounds"],
             "distill_states": state["distill_samples"], "validation": state["best"],
             "network": {"dim": args.dim, "heads": args.heads, "feasibility": args.feasibility,

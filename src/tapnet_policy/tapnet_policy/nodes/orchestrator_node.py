@@ -160,8 +160,7 @@ class OrchestratorNode(Node):
         or (None, why)."""
         box_id = box.id
         with self.phase("measure"):
-            shown = self.call(self.present, PresentHeldBox.Request(box_pose=box.pose, size=box.size,
-                                                                   tip_pose=matrix_to_pose(world_T_tip_pick)),
+            shown = self.call(self.present, PresentHeldBox.Request(tip_pose=matrix_to_pose(world_T_tip_pick)),
                               "sim/present_held_box")
             if not shown.success:
                 return None, f"measure: {shown.message}"
