@@ -58,6 +58,7 @@ def group_rollout(net, pool: EnvPool, num_envs: int, group_size: int, seed: int,
             logits, _ = net(**collate([feats[e] for e in live]))
         dist = torch.distributions.Categorical(logits=logits)  # -inf pairs are never drawn
         flat = dist.sample()
+        logprobs = dist.log_prob(flat)
         rows_k, env_actions = to_pairs(flat, [feats[e] for e in live])
         actions = [None] * num_envs
         for i, e in enumerate(live):
@@ -65,7 +66,7 @@ def group_rollout(net, pool: EnvPool, num_envs: int, group_size: int, seed: int,
         transitions = pool.step(actions)
         for i, e in enumerate(live):
             t = transitions[e]
-            steps[e].append((feats[e], rows_k[i], dist.log_prob(flat)[i], t.reward))
+            steps[e].append((feats[e], rows_k[i], logprobs[i], t.reward))
             feats[e] = t.features
             if t.done:
                 finals[e] = t.final
