@@ -54,12 +54,13 @@ def group_rollout(net, pool: EnvPool, num_envs: int, group_size: int, seed: int,
     steps = [[] for _ in range(num_envs)]  # per environment: (features, row_k, logprob, reward)
     finals = [None] * num_envs
     while live := [e for e in range(num_envs) if finals[e] is None]:
+        live_feats = [feats[e] for e in live]
         with torch.no_grad():
-            logits, _ = net(**collate([feats[e] for e in live]))
+            logits, _ = net(**collate(live_feats))
         dist = torch.distributions.Categorical(logits=logits)  # -inf pairs are never drawn
         flat = dist.sample()
         logprobs = dist.log_prob(flat)
-        rows_k, env_actions = to_pairs(flat, [feats[e] for e in live])
+        rows_k, env_actions = to_pairs(flat, live_feats)
         actions = [None] * num_envs
         for i, e in enumerate(live):
             actions[e] = env_actions[i]

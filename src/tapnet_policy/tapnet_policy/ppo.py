@@ -404,7 +404,7 @@ def train(args: Args, argv: list[str] | None = None) -> dict:
         if args.bc_minutes > 0 and not state["bc_done"]:
             behaviour_clone(net, optimizer, pool, args, min(deadline, start + 60 * args.bc_minutes), log)
             state["bc_done"] = True
-        feats = pool.reset()
+        feats = pool.reset() if args.advantage == "gae" else None  # group rollouts reset per update
         progress = tqdm(total=int(60 * args.minutes), initial=int(time.time() - start), unit="s",
                         desc=f"ppo {args.setting}")
         while (time.time() < ppo_deadline and state["distill_rounds"] == 0
