@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from tapnet_perception.face_segmentation import pixels_by_label
 from tapnet_perception.rgbd import RgbdFrame
 from tapnet_perception.source_perception import over_area, perceive_source
 from tapnet_perception.synthetic_rgbd import SyntheticBox, render, top_down_camera
@@ -120,3 +121,13 @@ def test_over_area__keeps_only_boxes_centred_over_the_source_area():
     assert len(found) == 2
     kept = over_area(found, (-0.3, -0.6), (0.0, -0.3))
     assert len(kept) == 1 and kept[0].world_T_box[0, 3] == pytest.approx(-0.12, abs=0.01)
+
+
+def test_pixels_by_label__lists_each_labels_pixels_in_order_and_skips_the_background():
+    labels = np.random.default_rng(4).integers(0, 6, (30, 40))
+    labels[labels == 3] = 0  # a label with no pixels still gets its (empty) entry
+    got = pixels_by_label(labels)
+    assert len(got) == labels.max()
+    for label, index in enumerate(got, start=1):
+        np.testing.assert_array_equal(index, np.flatnonzero(labels.ravel() == label))
+    assert pixels_by_label(np.zeros((4, 4), int)) == []

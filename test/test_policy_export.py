@@ -6,6 +6,7 @@ import pytest
 import torch
 
 from tapnet_policy.baselines import GreedyEMS, greedy_ems_of_each_state
+from tapnet_policy import ppo
 from tapnet_policy.bench import run_benchmark
 from tapnet_policy.env import EnvConfig, TapEnv
 from tapnet_policy.export import META_FILE, export_actor, read_manifest
@@ -71,23 +72,37 @@ def test_load_policy__other_layout_is_refused(exported, tmp_path):
         load_policy(str(path))
 
 
-def test_load_policy__layout_1_model_reads_only_its_own_pair_features(tmp_path):
-    """Layout 2 appended the contact features; a layout-1 model (its rest MLP six inputs wide) is
-    served the first six, and fine-tuning it starts from exactly its choices."""
+@pytest.mark.parametrize("layout, joint", [(1, False), (2, False), (2, True)])
+def test_load_policy__older_layout_model_reads_only_its_own_pair_features(tmp_path, layout, joint):
+    """Layouts 2 and 3 appended pair features; an older model (its rest MLP narrower) is served its
+    first ones, and fine-tuning it, also into a network whose pair MLP reads ``S_j`` and ``T_k``,
+    starts from exactly its choices."""
     torch.manual_seed(6)
     old = TapNetPP(NetworkConfig()).eval()
-    width = PAIR_FEATURES_OF_LAYOUT[1]
+    width = PAIR_FEATURES_OF_LAYOUT[layout]
     old.rest[0] = torch.nn.Linear(width, old.rest[0].out_features)
-    path = tmp_path / "layout1.pt"
-    torch.jit.script(Actor(old)).save(str(path), _extra_files={META_FILE: json.dumps({"layout_version": 1})})
+    path = tmp_path / f"layout{layout}.pt"
+    torch.jit.script(Actor(old)).save(str(path), _extra_files={META_FILE: json.dumps({"layout_version": layout})})
     states = seeded_states(8, n_boxes=12, seed=2)
     x = collate(states)
     with torch.no_grad():
         expected = Actor(old)(**{**x, "pairs": x["pairs"][..., :width]})
         torch.testing.assert_close(load_policy(str(path))(**x), expected)
-        tuned = TapNetPP(NetworkConfig()).eval()
-        tuned.load_state_dict(exported_weights(str(path)))
+        tuned = TapNetPP(NetworkConfig(joint_pairs=joint)).eval()
+        tuned.load_state_dict(exported_weights(str(path), tuned.rest[0].in_features))
         torch.testing.assert_close(Actor(tuned)(**x), expected)
+
+
+def test_export__joint_pair_network_scripts_to_the_eager_logits(tmp_path):
+    torch.manual_seed(8)
+    net = TapNetPP(NetworkConfig(joint_pairs=True)).eval()
+    path = tmp_path / "tapnet-pp-joint.pt"
+    export_actor(net, str(path), SETTING)
+    x = collate(seeded_states(10, n_boxes=12, seed=4))
+    with torch.no_grad():
+        torch.testing.assert_close(load_policy(str(path))(**x), Actor(net)(**x))
+    with pytest.raises(ModelFileError, match="pair MLP reads"):
+        exported_weights(str(path), TapNetPP(NetworkConfig()).rest[0].in_features)
 
 
 def test_load_policy__file_without_metadata_is_refused(exported, tmp_path):
@@ -133,8 +148,32 @@ def test_search__never_ends_worse_than_argmax_and_k1_is_argmax(exported):
     assert k1 == plain
     assert all((-s["N_t"], s["C"]) >= (-a["N_t"], a["C"]) for s, a in zip(k3, plain))
     assert make_policy(f"tapnet++-search:{path}@3").k == 3
-    with pytest.raises(ValueError, match="is not a whole number"):
+    with pytest.raises(ValueError, match="is not K or K/D"):
         make_policy(f"tapnet++-search:{path}@many")
+
+
+def test_search__limited_to_container_openings_is_argmax_after_them_and_never_worse(exported):
+    _, path = exported
+    config = EnvConfig(target=Target.MULTI_LAST)
+    opening = make_policy(f"tapnet++-search:{path}@3/2")
+    assert (opening.k, opening.opening) == (3, 2)
+    argmax = make_policy(f"tapnet++:{path}")
+    for instance in make_instances("rand", 2, 8, 1):
+        env, plain = TapEnv(config), TapEnv(config)
+        env.reset(instance)
+        plain.reset(instance)
+        while not env.done:
+            pair = opening.select(env)
+            if len(env.containers[-1].placements) >= 2:
+                assert pair == argmax.select(env)
+            env.step(*pair)
+        while not plain.done:
+            plain.step(*argmax.select(plain))
+        searched, base = env.metrics(), plain.metrics()
+        assert (-searched.N_t, searched.C) >= (-base.N_t, base.C)
+    for bad in ("@3/", "@3/x", "@3/0"):
+        with pytest.raises(ValueError, match="K or K/D|at least 1 placement"):
+            make_policy(f"tapnet++-search:{path}{bad}")
 
 
 def test_export_main__benchmarks_the_model_into_its_manifest_entry(exported, capsys):
@@ -226,6 +265,39 @@ def test_export_main__serves_lets_plain_tapnet_pp_use_the_model_for_other_settin
 
 def test_exported_weights__give_back_the_whole_network_for_fine_tuning(exported):
     net, path = exported
-    weights = exported_weights(str(path))
+    weights = exported_weights(str(path), net.rest[0].in_features)
     assert weights.keys() == net.state_dict().keys()
     assert all(torch.equal(weights[k], v) for k, v in net.state_dict().items())
+
+
+def test_load_widened__cross_attention_and_joint_pairs_start_from_the_models_choices(exported, tmp_path):
+    net, path = exported
+    wide = TapNetPP(NetworkConfig(joint_pairs=True, cross_layers=1)).eval()
+    ppo.load_widened(wide, exported_weights(str(path), wide.rest[0].in_features), str(path))
+    x = collate(seeded_states(8, n_boxes=12, seed=9))
+    with torch.no_grad():
+        torch.testing.assert_close(Actor(wide)(**x), Actor(net)(**x))
+    torch.manual_seed(2)
+    crossed = TapNetPP(NetworkConfig(cross_layers=1)).eval()
+    for p in crossed.boxes_from_spaces.parameters():  # a trained cross block is no identity
+        torch.nn.init.normal_(p, std=0.3)
+    crossed_path = tmp_path / "tapnet-pp-cross.pt"
+    export_actor(crossed, str(crossed_path), SETTING)
+    with torch.no_grad():
+        assert not torch.allclose(load_policy(str(crossed_path))(**x), Actor(net)(**x))
+    with pytest.raises(ModelFileError, match="beyond the cross-attention blocks"):
+        ppo.load_widened(TapNetPP(NetworkConfig()), exported_weights(str(crossed_path), net.rest[0].in_features),
+                     str(crossed_path))
+
+
+def test_tapnet_train__fine_tunes_into_cross_attention_and_records_it(exported, tmp_path):
+    _, path = exported
+    model = tmp_path / "tuned.pt"
+    assert ppo.main(["--setting", "rand-multi-last", "--boxes", "6", "--num-envs", "2", "--rollout-steps", "4",
+                     "--minibatch-size", "8", "--num-workers", "0", "--eval-every", "1", "--eval-instances", "1",
+                     "--run-dir", str(tmp_path / "run"), "--minutes", "2", "--max-updates", "1",
+                     "--init-from", str(path), "--cross-layers", "1", "--joint-pairs",
+                     "--export", str(model)]) == 0
+    meta = load_policy(str(model)).meta
+    assert meta["network"]["cross_layers"] == 1 and meta["network"]["joint_pairs"]
+    assert meta["initialised_from"] == str(path)

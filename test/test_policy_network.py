@@ -4,7 +4,7 @@ import pytest
 import torch
 
 from tapnet_policy.baselines import RandomPolicy
-from tapnet_policy.contact import pair_contacts
+from tapnet_policy.contact import gap_volumes, pair_contacts, placements
 from tapnet_policy.env import EnvConfig, TapEnv
 from tapnet_policy.features import BOX_FEATURES, STATE_FEATURES, collate, features
 from tapnet_policy.instances import make_instances
@@ -53,7 +53,7 @@ def test_features__rows_are_the_alive_states_of_the_env():
     np.testing.assert_array_equal(f.precedence[:, 3], p[6 * np.array(alive) + 4, 1][:, alive])
 
 
-def test_features__contact_columns_hold_each_valid_pairs_contact_and_zero_elsewhere():
+def test_features__contact_and_gap_columns_hold_each_valid_pairs_values_and_zero_elsewhere():
     env = TapEnv()
     env.reset(make_instances("rand", 1, 8, 2)[0])
     for _ in range(3):
@@ -66,6 +66,10 @@ def test_features__contact_columns_hold_each_valid_pairs_contact_and_zero_elsewh
     np.testing.assert_allclose(f.pairs[r, k, 7], side / (2 * ext[:, 2] * (ext[:, 0] + ext[:, 1])),
                                rtol=1e-6)
     np.testing.assert_allclose(f.pairs[r, k, 8], (bottom + side) / 100 ** 2, rtol=1e-6)
+    gap = gap_volumes(*placements(env, f.state_index[r], k))
+    np.testing.assert_allclose(f.pairs[r, k, 9], gap / ext.prod(axis=1), rtol=1e-6)
+    np.testing.assert_allclose(f.pairs[r, k, 10], gap / 100 ** 3, rtol=1e-6)
+    assert f.pairs[r, k, 9].any()  # some placement of this mid-episode state seals a gap
     assert (f.pairs[r, k, 6] > 0).all()  # a valid placement rests on something
     assert not f.pairs[~f.valid][:, 6:].any()
 

@@ -12,6 +12,7 @@ from tapnet_policy.env_pool import EnvPool
 from tapnet_policy.generators import generate, source_layout
 from tapnet_policy.instances import Instance
 from tapnet_policy.network import Actor, NetworkConfig, TapNetPP
+from tapnet_policy.learned import argmax_pair
 from tapnet_policy.search import search_pair
 from tapnet_policy.policy_io import load_policy
 from tapnet_policy.settings import Target
@@ -119,6 +120,24 @@ def test_expert_iteration__labels_are_the_search_choice_of_a_valid_pair():
         j = int(feats.state_index[row])
         assert (j, k) == search_pair(scorer, env, 3)
         env.step(j, k)
+    assert env.done and env.metrics().C == out.search_C[0]
+
+
+def test_expert_iteration__opening_labels_search_the_first_placements_and_argmax_after():
+    net = TapNetPP(NetworkConfig(dim=16, heads=2))
+    config = EnvConfig(target=Target.MULTI_LAST)
+    job = expert_iteration.Job({k: v.clone() for k, v in net.state_dict().items()}, NetworkConfig(dim=16, heads=2),
+                               "rand", 8, config, 3, [[6, 2]], [True], opening=1)
+    out = expert_iteration.play(job)
+    env = TapEnv(config)
+    sizes = generate("rand", 8, np.random.default_rng([6, 2]))
+    env.reset(Instance("x", sizes, source_layout(sizes)))
+    scorer = Actor(net.eval())
+    for feats, (row, k) in out.states:
+        pair = (int(feats.state_index[row]), k)
+        opening = len(env.containers[-1].placements) == 0
+        assert pair == (search_pair(scorer, env, 3) if opening else argmax_pair(scorer, feats))
+        env.step(*pair)
     assert env.done and env.metrics().C == out.search_C[0]
 
 

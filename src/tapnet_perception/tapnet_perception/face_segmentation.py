@@ -133,10 +133,16 @@ def _fill(area_px: int, outline_index: np.ndarray, width: int) -> float:
 
 
 def pixels_by_label(labels: np.ndarray) -> list[np.ndarray]:
-    """Flat pixel indices of each label 1..max, without one full-image mask a label."""
-    flat = labels.ravel().astype(np.uint16)  # stable sort of 16-bit keys is a radix sort: linear time
-    order = np.argsort(flat, kind="stable")
-    bounds = np.searchsorted(flat[order], np.arange(1, flat.max() + 2))
+    """Flat pixel indices of each label 1..max, without one full-image mask a label.
+
+    Only the labelled pixels are sorted: outline images are mostly 0, and so is much of a scene.
+    """
+    flat = labels.ravel()
+    index = np.flatnonzero(flat)
+    keys = flat[index].astype(np.uint16)  # stable sort of 16-bit keys is a radix sort: linear time
+    by_label = np.argsort(keys, kind="stable")
+    bounds = np.searchsorted(keys[by_label], np.arange(1, int(flat.max(initial=0)) + 2))
+    order = index[by_label]
     return [order[bounds[i]:bounds[i + 1]] for i in range(len(bounds) - 1)]
 
 

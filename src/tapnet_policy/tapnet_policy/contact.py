@@ -13,6 +13,11 @@ For a box with footprint corner ``(x, y)``, extent ``(sx, sy, sz)``, resting at 
   neighbouring column of height ``h`` touches ``clip(min(h, z + sz) - z, 0, sz)`` of it. The height map
   only knows tops, so a neighbour that overhangs a gap counts as touching down to ``z``: an
   overestimate there, accepted because the height map is all the container state holds.
+
+The counterpart of the bottom contact is the space the box would seal off beneath itself: the
+volume between the footprint's cells and ``z`` (:func:`gap_volumes`). Contact says how much of the
+footprint is supported, the gap how deep the unsupported part is: a box bridging a one-unit dip
+and one bridging a deep well touch alike but waste very different volumes.
 """
 from __future__ import annotations
 
@@ -63,12 +68,34 @@ def contact_areas(heightmaps, container, x, y, z, extents):
     return bottom, side
 
 
+@numba.njit(cache=True)
+def gap_volumes(heightmaps, container, x, y, z, extents):
+    """Volume (grid units cubed) sealed off under each of ``P`` candidate placements: the sum of
+    ``z - h`` over the footprint's cells (arguments as :func:`contact_areas`)."""
+    n = len(x)
+    gap = np.zeros(n, dtype=np.int64)
+    for p in range(n):
+        hm = heightmaps[container[p]]
+        total = 0
+        for i in range(x[p], x[p] + extents[p, 0]):
+            for j in range(y[p], y[p] + extents[p, 1]):
+                total += z[p] - hm[i, j]
+        gap[p] = total
+    return gap
+
+
+def placements(env, j: np.ndarray, k: np.ndarray) -> tuple:
+    """The arguments of :func:`contact_areas` and :func:`gap_volumes` for the environment's pairs
+    ``(j, k)``; build them once to run both."""
+    obs = env.observation
+    heightmaps = np.stack([c.heightmap for c in env.containers]).astype(np.int64)
+    return (heightmaps, obs.ems_container[k].astype(np.int64),
+            obs.ems[k, 0].astype(np.int64), obs.ems[k, 1].astype(np.int64),
+            obs.z_rest[j, k].astype(np.int64), np.ascontiguousarray(obs.state_sizes[j], dtype=np.int64))
+
+
 def pair_contacts(env, j: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Bottom and side contact areas of the environment's pairs ``(j, k)`` (valid ones: where the
     box would rest is only meaningful there)."""
-    obs = env.observation
-    heightmaps = np.stack([c.heightmap for c in env.containers]).astype(np.int64)
-    return contact_areas(heightmaps, obs.ems_container[k].astype(np.int64),
-                         obs.ems[k, 0].astype(np.int64), obs.ems[k, 1].astype(np.int64),
-                         obs.z_rest[j, k].astype(np.int64),
-                         np.ascontiguousarray(obs.state_sizes[j], dtype=np.int64))
+    return contact_areas(*placements(env, j, k))
+

@@ -18,6 +18,13 @@ of a tree search). Every round:
 
 Only the actor learns here; the critic is left as PPO made it.
 
+With ``distill_opening`` D the search labels only each container's first D placements, where its
+gain lies (``tools/search_gain_by_step.py``: on RAND single the search leaves the argmax at the
+first placement in 13 of 30 episodes, by 0.035 C on average, and barely after the third), with more
+candidates for the same cost; every other state is labelled with the network's own argmax, which
+anchors the decisions it already makes well while the openings move. Measured: 20 minutes of it
+(about 4200 labelled openings, ``distill_k`` 8) left validation ``C`` where it was, too.
+
 Measured (README, *Shipped models*): on 2 shared cores, 40-64 minutes of it did not raise validation
 ``C`` beyond noise; the argmax came to agree with the search on only 65-75 % of states, also with
 ``distill_reuse`` 24 instead of the default 4.
@@ -54,6 +61,9 @@ class Job:
     """One ``np.random.default_rng`` seed per episode."""
     follow_search: list
     """Per episode: play the search's choice (else the network's argmax)."""
+    opening: int = 0
+    """Search only while the newest container holds fewer boxes than this (0: at every decision);
+    the other states are labelled with the network's argmax."""
 
 
 @dataclass(frozen=True)
@@ -67,7 +77,8 @@ class Labelled:
 
 
 def play(job: Job) -> Labelled:
-    """Play ``job``'s episodes, labelling every decision with the search's choice."""
+    """Play ``job``'s episodes, labelling every decision with the search's choice (or, past a
+    container's opening, the network's argmax)."""
     torch.set_num_threads(1)
     net = TapNetPP(job.network)
     net.load_state_dict(job.weights)
@@ -80,9 +91,11 @@ def play(job: Job) -> Labelled:
         env.reset(Instance(f"distill-{seed}", sizes, source_layout(sizes)))
         while not env.done:
             feats: Features = features(env)
-            j, k = search_pair(scorer, env, job.k)
+            searched = job.opening == 0 or len(env.containers[-1].placements) < job.opening
+            own = None if searched and follow else argmax_pair(scorer, feats)  # a label or a move
+            j, k = search_pair(scorer, env, job.k) if searched else own
             out.states.append((feats, (feats.row_of(j), k)))
-            env.step(*((j, k) if follow else argmax_pair(scorer, feats)))
+            env.step(*((j, k) if follow else own))
         (out.search_C if follow else out.argmax_C).append(env.metrics().C)
     return out
 
@@ -104,7 +117,7 @@ class Distiller:
         episodes = np.arange(a.distill_episodes)
         jobs = [Job(weights, self.network, a.source, a.boxes, a.env_config, a.distill_k,
                     [[self.seed_base, 11, round_, int(e)] for e in chunk],
-                    [bool(e % 2 == 0) for e in chunk])
+                    [bool(e % 2 == 0) for e in chunk], a.distill_opening)
                 for chunk in np.array_split(episodes, max(1, a.num_workers)) if len(chunk)]
         return self.pool.map_async(play, jobs)
 

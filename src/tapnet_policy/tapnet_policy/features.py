@@ -17,10 +17,10 @@ import torch
 from tapnet_perception.boxes import N_STATES
 
 from .baselines import greedy_ems_of_each_state
-from .contact import pair_contacts
+from .contact import contact_areas, gap_volumes, placements
 from .env import TapEnv
 
-LAYOUT_VERSION = 2
+LAYOUT_VERSION = 3
 """Version of the feature layout below; bump it whenever a field or its meaning changes."""
 
 GLOBAL_FEATURES = 4
@@ -34,14 +34,15 @@ STATE_FEATURES = 7
 """``[b_j / container (3), accessible, vertical axis one-hot (3)]``."""
 EMS_FEATURES = 8
 """``[E_k / container (6), in the newest container, containers opened after it / 4]``."""
-PAIR_FEATURES = 9
+PAIR_FEATURES = 11
 """``[z_rest / H, top / H, (z_rest - EMS bottom) / H, container top after the placement / H,
 box volume / V_t, container's packed volume / V_t]`` (what the step compactness is made of), then
 the contact of :mod:`tapnet_policy.contact`: ``[bottom contact / footprint, side contact / side
-area, (bottom + side contact) / (L W)]`` (zero on invalid pairs)."""
-PAIR_FEATURES_OF_LAYOUT = {1: 6, LAYOUT_VERSION: PAIR_FEATURES}
-"""Pair features each layout reads. Layout 2 only appended the three contact features to layout
-1's, so a layout-1 model is served the first six (:mod:`tapnet_policy.policy_io`)."""
+area, (bottom + side contact) / (L W)]``, then the space sealed off under the box: ``[gap volume /
+box volume, gap volume / V_t]`` (all zero on invalid pairs)."""
+PAIR_FEATURES_OF_LAYOUT = {1: 6, 2: 9, LAYOUT_VERSION: PAIR_FEATURES}
+"""Pair features each layout reads. Layouts 2 and 3 only appended features (contact, then the gap)
+to the one before, so an older model is served its first ones (:mod:`tapnet_policy.policy_io`)."""
 
 
 @dataclass(frozen=True)
@@ -122,11 +123,15 @@ def features(env: TapEnv, action: str = "pair") -> Features:
                                np.broadcast_to(packed[None] / volume, shape)], axis=-1)
     valid = (obs.valid if action == "pair" else greedy_ems_of_each_state(env))[rows]
     r, k = np.nonzero(valid)
-    bottom, side = pair_contacts(env, rows[r], k)
+    placed = placements(env, rows[r], k)
+    bottom, side = contact_areas(*placed)
     ext = b[r]
     pairs[r, k, 6] = bottom / (ext[:, 0] * ext[:, 1])
     pairs[r, k, 7] = side / (2 * ext[:, 2] * (ext[:, 0] + ext[:, 1]))
     pairs[r, k, 8] = (bottom + side) / (size[0] * size[1])
+    gap = gap_volumes(*placed)
+    pairs[r, k, 9] = gap / ext.prod(axis=1)
+    pairs[r, k, 10] = gap / volume
     return Features(boxes=boxes.astype(np.float32), precedence=prec.astype(np.float32),
                     states=states, box_index=np.repeat(np.arange(nb), N_STATES),
                     ems=ems.astype(np.float32), pairs=pairs,

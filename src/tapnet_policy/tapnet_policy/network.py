@@ -13,12 +13,23 @@ Inputs are the padded batch of :func:`tapnet_policy.features.collate` (``B`` sta
   than the ``6 nb`` states costs 36 times less, which is what makes CPU training practical.
 - target encoder: an MLP over the normalised EMS (with the container-age feature of multi-all), then
   self-attention among the EMS: ``T (B, M, D)``.
+- cross attention (``cross_layers``, beyond the paper): the box embeddings attend to the EMS and the
+  EMS to the boxes, so a box knows what space is left for it and a space which boxes could fill it.
+  The paper's two encoders never meet before the dot product; a box's fit then depends only on
+  the four global features and its pairs' own features. The blocks start as the identity (their
+  residual branches zero), so a model fine-tuned into them starts from exactly its choices.
 - pair selection: matching ``M_jk = <S_j, T_k> / sqrt(D)``, feasibility
   ``F_jk = sigmoid(<MLP(S_j), MLP(T_k)> / sqrt(D))``, logits ``M ⊙ F`` on valid pairs and ``-inf``
   elsewhere, so ``softmax`` gives invalid pairs probability exactly zero (the paper's ``⊙ V``).
   Beyond the paper, an optional rest term adds a small MLP of the pair's features to ``M``: where
-  the box comes to rest (our EMS bottom is not always that), what the container holds then, and
-  how much of the box would touch the walls and other boxes (:mod:`tapnet_policy.contact`).
+  the box comes to rest (our EMS bottom is not always that), what the container holds then, how
+  much of the box would touch the walls and other boxes and how much space it would seal off
+  beneath it (:mod:`tapnet_policy.contact`). With ``joint_pairs`` that MLP also reads the pair's
+  ``S_j`` and ``T_k``, so the score of a pair is no longer a dot product plus a term blind to which
+  box and which space it joins: the same gap can be cheap for a box that nothing else fits and
+  costly for one with better places to go. Measured (README, *Shipped models*): fine-tuning the
+  shipped models into it, or into one cross-attention layer, did not raise validation ``C``; both
+  stay off by default.
 - critic: masked means of the box embeddings and of ``T`` with the global features -> MLP -> value.
   It reads the same precedence-aware embeddings as the actor.
 """
@@ -56,8 +67,12 @@ class NetworkConfig:
     each other blind to who blocks whom, and precedence reaches the network only through the
     accessibility flags, the blocker counts and the validity mask)."""
     rest_term: bool = True
-    """Add the pair-feature MLP (resting height, fill, contact) to the matching score (beyond the
-    paper)."""
+    """Add the pair-feature MLP (resting height, fill, contact, gap) to the matching score (beyond
+    the paper)."""
+    joint_pairs: bool = False
+    """Feed that MLP ``[pair features, S_j, T_k]`` instead of the pair features alone."""
+    cross_layers: int = 0
+    """Cross-attention layers between the box and the EMS embeddings (0: the paper's encoders)."""
 
 
 def mlp(sizes: list[int]) -> nn.Sequential:
@@ -85,9 +100,43 @@ class AttentionBlock(nn.Module):
         b, length, dim = x.shape
         q, k, v = self.qkv(self.norm1(x)).view(b, length, 3, self.heads, dim // self.heads) \
             .permute(2, 0, 3, 1, 4).unbind(0)  # each (B, H, L, D/H)
-        scores = q @ k.transpose(-1, -2) / math.sqrt(dim // self.heads) + bias
-        attended = (scores.softmax(dim=-1) @ v).transpose(1, 2).reshape(b, length, dim)
-        x = x + self.out(attended)
+        x = x + self.out(_attend(q, k, v, bias))
+        return x + self.ff(self.norm2(x))
+
+
+def _attend(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
+    """Scaled dot-product attention of ``q (B, H, L, d)`` over ``k, v (B, H, L', d)`` plus ``bias``,
+    heads joined again: ``(B, L, H d)``."""
+    b, heads, length, split = q.shape
+    scores = q @ k.transpose(-1, -2) / math.sqrt(split) + bias
+    return (scores.softmax(dim=-1) @ v).transpose(1, 2).reshape(b, length, heads * split)
+
+
+class CrossBlock(nn.Module):
+    """Pre-norm cross attention ``x + MHA(LN x, LN y)``, then ``x + FF(LN x)``; starts as the identity."""
+
+    def __init__(self, dim: int, heads: int):
+        super().__init__()
+        self.heads = heads
+        self.norm_query = nn.LayerNorm(dim)
+        self.norm_context = nn.LayerNorm(dim)
+        self.q = nn.Linear(dim, dim)
+        self.kv = nn.Linear(dim, 2 * dim)
+        self.out = nn.Linear(dim, dim)
+        self.norm2 = nn.LayerNorm(dim)
+        self.ff = mlp([dim, 2 * dim, dim])
+        for residual in (self.out, self.ff[-1]):
+            nn.init.zeros_(residual.weight)
+            nn.init.zeros_(residual.bias)
+
+    def forward(self, x: torch.Tensor, y: torch.Tensor, keys: torch.Tensor) -> torch.Tensor:
+        """``x (B, L, D)`` attends to ``y (B, L', D)``; ``keys (B, 1, 1, L')`` hides padding."""
+        b, length, dim = x.shape
+        split = dim // self.heads
+        q = self.q(self.norm_query(x)).view(b, length, self.heads, split).transpose(1, 2)
+        k, v = self.kv(self.norm_context(y)).view(b, y.shape[1], 2, self.heads, split) \
+            .permute(2, 0, 3, 1, 4).unbind(0)  # each (B, H, L', D/H)
+        x = x + self.out(_attend(q, k, v, keys))
         return x + self.ff(self.norm2(x))
 
 
@@ -112,6 +161,7 @@ class TapNetPP(nn.Module):
         self.feasibility = config.feasibility
         self.precedence_attention = config.precedence_attention
         self.rest_term = config.rest_term
+        self.joint_pairs = config.joint_pairs
         self.object_encoder = mlp([BOX_FEATURES, d, d])
         self.relation_bias = nn.ModuleList([nn.Linear(RELATIONS, config.heads, bias=False)
                                             for _ in range(config.source_layers)])
@@ -123,9 +173,13 @@ class TapNetPP(nn.Module):
         self.target_attention = nn.ModuleList([AttentionBlock(d, config.heads)
                                                for _ in range(config.target_layers)])
         self.target_norm = nn.LayerNorm(d)
+        self.boxes_from_spaces = nn.ModuleList([CrossBlock(d, config.heads)
+                                                for _ in range(config.cross_layers)])
+        self.spaces_from_boxes = nn.ModuleList([CrossBlock(d, config.heads)
+                                                for _ in range(config.cross_layers)])
         self.feasibility_source = mlp([d, d, d])
         self.feasibility_target = mlp([d, d, d])
-        self.rest = mlp([PAIR_FEATURES, 32, 1])
+        self.rest = mlp([PAIR_FEATURES + (2 * d if config.joint_pairs else 0), 32, 1])
         self.critic = mlp([2 * d + GLOBAL_FEATURES, d, 1])
 
     def encode_boxes(self, boxes, box_mask, precedence):
@@ -144,13 +198,17 @@ class TapNetPP(nn.Module):
     def encode(self, boxes, box_mask, precedence, states, box_index, ems, ems_mask):
         """Box embeddings ``(B, nb, D)``, source features ``S (B, Ns, D)``, target ``T (B, M, D)``."""
         x = self.encode_boxes(boxes, box_mask, precedence)
-        of_state = x.gather(1, box_index[..., None].expand(-1, -1, self.dim))
-        s = self.state_encoder(torch.cat([of_state, states], dim=-1))
         t = self.space_encoder(ems)
         ems_keys = _key_mask(ems_mask)
         for block in self.target_attention:
             t = block(t, ems_keys)
-        return x, s, self.target_norm(t)
+        t = self.target_norm(t)
+        box_keys = _key_mask(box_mask)
+        for to_boxes, to_spaces in zip(self.boxes_from_spaces, self.spaces_from_boxes):
+            x, t = to_boxes(x, t, ems_keys), to_spaces(t, x, box_keys)
+        of_state = x.gather(1, box_index[..., None].expand(-1, -1, self.dim))
+        s = self.state_encoder(torch.cat([of_state, states], dim=-1))
+        return x, s, t
 
     def pair_logits(self, s, t, valid, pairs):
         """Logits ``(B, Ns, M)``: ``M ⊙ F`` on valid pairs, ``-inf`` on the others."""
@@ -159,7 +217,11 @@ class TapNetPP(nn.Module):
         if self.rest_term:
             # Only a few percent of the pairs are valid: run the pair MLP on those alone.
             rest = torch.zeros_like(score)
-            rest[valid] = self.rest(pairs[valid]).squeeze(-1)
+            inputs = pairs[valid]
+            if self.joint_pairs:
+                at = valid.nonzero()  # (P, 3): batch, state row, EMS, in the order of pairs[valid]
+                inputs = torch.cat([inputs, s[at[:, 0], at[:, 1]], t[at[:, 0], at[:, 2]]], dim=-1)
+            rest[valid] = self.rest(inputs).squeeze(-1)
             score = score + rest
         if self.feasibility:
             score = score * torch.sigmoid(self.feasibility_source(s) @

@@ -4,8 +4,9 @@
 - ``tapnet++:PATH``: the exported TAP-Net++ actor at ``PATH``, argmax decoding.
 - ``tapnet++``: the shipped model of ``models/manifest.json`` trained for the requested source kind
   and target setting (both must then be given).
-- ``tapnet++-search[:PATH][@K]``: the same model with rollout search over its top ``K`` pairs
-  (:mod:`tapnet_policy.search`, default ``K`` = 4).
+- ``tapnet++-search[:PATH][@K[/D]]``: the same model with rollout search over its top ``K`` pairs
+  (:mod:`tapnet_policy.search`, default ``K`` = 4), at every decision or only at the first ``D``
+  placements of each container.
 - ``tapnet[:PATH]``: the TAP-Net baseline (paper sec. 4.2), a model trained with ``--action state``:
   it chooses the box state, the Greedy EMS rule places it.
 """
@@ -80,11 +81,13 @@ def make_policy(spec: str, seed: int = 0, target: Target | None = None,
     if k is not None and name != "tapnet++-search":
         raise ValueError(f"policy {spec!r}: only tapnet++-search takes a budget (@K)")
     if name in LEARNED:
-        budget = SEARCH_BUDGET
+        budget, opening = SEARCH_BUDGET, None
         if k is not None:
-            if not k.isdigit():
-                raise ValueError(f"policy {spec!r}: search budget {k!r} is not a whole number")
-            budget = int(k)
+            k, slash, depth = k.partition("/")
+            if not k.isdigit() or (slash and not depth.isdigit()):
+                raise ValueError(f"policy {spec!r}: search budget {k}{slash}{depth} is not K or K/D "
+                                 f"with whole numbers")
+            budget, opening = int(k), int(depth) if slash else None
         if not artifact:
             if target is None or source is None:
                 raise ValueError(f"policy {name!r} without a model file needs the source and target")
@@ -95,10 +98,10 @@ def make_policy(spec: str, seed: int = 0, target: Target | None = None,
             raise ModelFileError(f"{artifact}: trained to choose a {trained_for!r}, but policy {name!r} "
                                  f"needs a model that chooses a {LEARNED[name]!r} (see --action of tapnet-train)")
         if name == "tapnet++-search":
-            return RolloutSearch(scorer, budget, spec)
+            return RolloutSearch(scorer, budget, spec, opening)
         return NetworkPolicy(scorer, spec, LEARNED[name])
     if name not in HEURISTICS:
-        known = sorted(HEURISTICS) + ["tapnet++[:MODEL.pt]", "tapnet++-search[:MODEL.pt][@K]",
+        known = sorted(HEURISTICS) + ["tapnet++[:MODEL.pt]", "tapnet++-search[:MODEL.pt][@K[/D]]",
                                       "tapnet[:MODEL.pt]"]
         raise ValueError(f"unknown policy {name!r}; known: {', '.join(known)}")
     if artifact:

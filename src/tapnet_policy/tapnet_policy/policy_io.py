@@ -60,16 +60,24 @@ def load_policy(path: str) -> LoadedActor:
     return LoadedActor(module, meta)
 
 
-def exported_weights(path: str) -> dict:
+def exported_weights(path: str, pair_inputs: int) -> dict:
     """The full network's state dict (actor and critic) inside the exported model at ``path``,
-    for fine-tuning; ``ModelFileError`` as :func:`load_policy`.
+    for fine-tuning a network whose pair MLP reads ``pair_inputs`` values; ``ModelFileError`` as
+    :func:`load_policy`.
 
-    A model of an earlier layout gets zero weights for the pair features it never read, so the
-    fine-tuning starts from exactly the old model's choices.
+    A model of an earlier layout gets zero weights for the pair features it never read, and one
+    without the joint pair inputs zero weights for ``S_j`` and ``T_k``, so the fine-tuning starts from
+    exactly the old model's choices. Both come after the old inputs, so zero columns appended
+    cover either.
     """
     loaded = load_policy(path)
     weights = {name.removeprefix("net."): value for name, value in loaded._module.state_dict().items()}
     first = weights["rest.0.weight"]
-    missing = PAIR_FEATURES_OF_LAYOUT[LAYOUT_VERSION] - first.shape[1]
+    old = PAIR_FEATURES_OF_LAYOUT[loaded.meta["layout_version"]]
+    if first.shape[1] > pair_inputs or (first.shape[1] > old and pair_inputs != first.shape[1]):
+        raise ModelFileError(f"{path}: its pair MLP reads {first.shape[1]} values, the network to "
+                             f"fine-tune {pair_inputs}; only a model without joint pair inputs can "
+                             f"be widened")
+    missing = pair_inputs - first.shape[1]
     weights["rest.0.weight"] = torch.cat([first, first.new_zeros(first.shape[0], missing)], dim=1)
     return weights

@@ -39,7 +39,7 @@ from .group_advantage import group_rollout
 from .instances import make_instances
 from .learned import NetworkPolicy
 from .network import Actor, NetworkConfig, TapNetPP
-from .policy_io import exported_weights
+from .policy_io import ModelFileError, exported_weights
 from .settings import Target
 
 
@@ -104,6 +104,9 @@ class Args:
     :mod:`tapnet_policy.expert_iteration`)."""
     distill_k: int = 4
     """Candidates of the rollout search that labels the distillation states."""
+    distill_opening: int = 0
+    """Search-label only each container's first this many placements, the rest with the network's
+    own argmax (0: search at every decision; :mod:`tapnet_policy.expert_iteration`)."""
     distill_episodes: int = 32
     """Episodes played per distillation round."""
     distill_buffer: int = 20000
@@ -128,6 +131,11 @@ class Args:
     """Use the feasibility branch (off: the ablation)."""
     precedence_attention: bool = True
     """Let the precedence bias the source attention (off: the precedence-encoder ablation)."""
+    joint_pairs: bool = False
+    """Let the pair MLP read each pair's ``S_j`` and ``T_k`` too (:class:`NetworkConfig`)."""
+    cross_layers: int = 0
+    """Cross-attention layers between boxes and EMS (:class:`NetworkConfig`); a model fine-tuned
+    (``--init-from``) into more of them than it has starts from exactly its choices."""
     constrained_ems: bool = True
     """Offer the paper's constrained EMS besides the original ones (off: the ablation)."""
     action: str = "pair"
@@ -346,6 +354,17 @@ def logged_until(csv_path: str, state: dict) -> list[dict]:
         return [r for r in csv.DictReader(f) if int(r["update"]) <= last[r["phase"]]]
 
 
+def load_widened(net: TapNetPP, weights: dict, path: str) -> None:
+    """Load an exported model's ``weights`` into ``net``, which may have cross-attention blocks the
+    model lacks (they start as the identity); any other difference is an error naming ``path``."""
+    result = net.load_state_dict(weights, strict=False)
+    new = [k for k in result.missing_keys if not k.startswith(("boxes_from_spaces.", "spaces_from_boxes."))]
+    if new or result.unexpected_keys:
+        raise ModelFileError(f"{path}: its network differs from the one to fine-tune beyond the "
+                             f"cross-attention blocks (missing {new[:3]}, unexpected "
+                             f"{result.unexpected_keys[:3]})")
+
+
 def train(args: Args, argv: list[str] | None = None) -> dict:
     """Run the training that ``args`` (parsed from ``argv``, default ``sys.argv``) describes; returns
     the best validation summary. The manifest entry lists the commands of the run and its resumes."""
@@ -356,13 +375,14 @@ def train(args: Args, argv: list[str] | None = None) -> dict:
     paths = {name: os.path.join(args.run_dir, name) for name in
              ("checkpoint.pt", "best.pt", "log.csv", "curve.png")}
     network = NetworkConfig(dim=args.dim, heads=args.heads, feasibility=args.feasibility,
-                            precedence_attention=args.precedence_attention)
+                            precedence_attention=args.precedence_attention, joint_pairs=args.joint_pairs,
+                            cross_layers=args.cross_layers)
     net = TapNetPP(network)
     optimizer = torch.optim.Adam(net.parameters(), lr=args.learning_rate, eps=1e-5)
     state = {"update": 0, "steps": 0, "minutes": 0.0, "best": None, "bc_done": False,
              "distill_rounds": 0, "distill_samples": 0, "commands": []}
     if args.init_from and not args.resume:
-        net.load_state_dict(exported_weights(args.init_from))
+        load_widened(net, exported_weights(args.init_from, net.rest[0].in_features), args.init_from)
     if args.resume:
         ckpt = torch.load(paths["checkpoint.pt"], weights_only=False)
         net.load_state_dict(ckpt["model"])
@@ -454,10 +474,12 @@ def train(args: Args, argv: list[str] | None = None) -> dict:
             "ppo_transitions": state["steps"], "advantage": args.advantage,
             "group_size": args.group_size if args.advantage == "group" else None,
             "distill_minutes": args.distill_minutes,
-            "distill_k": args.distill_k, "distill_rounds": state["distill_rounds"],
+            "distill_k": args.distill_k, "distill_opening": args.distill_opening,
+            "distill_rounds": state["distill_rounds"],
             "distill_states": state["distill_samples"], "validation": state["best"],
             "network": {"dim": args.dim, "heads": args.heads, "feasibility": args.feasibility,
-                        "precedence_attention": args.precedence_attention},
+                        "precedence_attention": args.precedence_attention,
+                        "joint_pairs": args.joint_pairs, "cross_layers": args.cross_layers},
             "action": args.action, "constrained_ems": args.constrained_ems,
             "initialised_from": args.init_from or None})
     return state["best"]

@@ -4,6 +4,12 @@ At every decision the ``k`` valid pairs with the highest logits are each tried o
 environment, which is then packed to the end by argmax decoding; the pair whose rollout ends with
 the highest compactness ``C`` (in the multi settings: fewest containers first, then ``C``) is played.
 With ``k = 1`` this is plain argmax. The cost grows as ``k`` times the remaining episode length.
+
+The search can be limited to each container's opening: its first ``opening`` placements, argmax
+after them. That is where its gain lies (``tools/search_gain_by_step.py``): the first box decides the
+layer the rest is built on, and a network choosing it sees only the empty container and the boxes,
+while a rollout sees how the rest would fit. Searching there alone costs a few rollouts per
+container instead of a few per box.
 """
 from __future__ import annotations
 
@@ -44,27 +50,38 @@ def rollout_scores(scorer: Scorer, envs: list[TapEnv]) -> list[tuple[float, floa
     return [final_key(env) for env in envs]
 
 
-def search_pair(scorer: Scorer, env: TapEnv, k: int) -> tuple[int, int]:
-    """The best of the top-``k`` pairs by their argmax rollouts (ties to the higher logit)."""
+def scored_candidates(scorer: Scorer, env: TapEnv, k: int) -> tuple[list, list, int]:
+    """The top-``k`` pairs, the final key of each one's argmax rollout, and the index of the best
+    (ties to the higher logit)."""
     candidates = top_pairs(scorer, env, k)
     if len(candidates) == 1:
-        return candidates[0]
+        return candidates, [None], 0
     trials = []
     for pair in candidates:
         trial = copy.deepcopy(env)
         trial.step(*pair)
         trials.append(trial)
     scores = rollout_scores(scorer, trials)
-    return candidates[max(range(len(candidates)), key=lambda i: (scores[i], -i))]
+    return candidates, scores, max(range(len(candidates)), key=lambda i: (scores[i], -i))
+
+
+def search_pair(scorer: Scorer, env: TapEnv, k: int) -> tuple[int, int]:
+    """The best of the top-``k`` pairs by their argmax rollouts (ties to the higher logit)."""
+    candidates, _, best = scored_candidates(scorer, env, k)
+    return candidates[best]
 
 
 class RolloutSearch:
-    """Benchmark policy: the best of ``k`` argmax rollouts (:func:`search_pair`)."""
+    """Benchmark policy: the best of ``k`` argmax rollouts (:func:`search_pair`), at every decision
+    or, with ``opening``, only while the newest container holds fewer than ``opening`` boxes."""
 
-    def __init__(self, scorer: Scorer, k: int, name: str):
+    def __init__(self, scorer: Scorer, k: int, name: str, opening: int | None = None):
         if k < 1:
             raise ValueError(f"search budget k must be at least 1, got {k}")
-        self.scorer, self.k, self.name = scorer, k, name
+        if opening is not None and opening < 1:
+            raise ValueError(f"search opening must be at least 1 placement, got {opening}")
+        self.scorer, self.k, self.name, self.opening = scorer, k, name, opening
 
     def select(self, env: TapEnv) -> tuple[int, int]:
-        return search_pair(self.scorer, env, self.k)
+        opened = self.opening is None or len(env.containers[-1].placements) < self.opening
+        return search_pair(self.scorer, env, self.k if opened else 1)
