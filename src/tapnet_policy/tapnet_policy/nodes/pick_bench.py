@@ -197,7 +197,11 @@ def run(args) -> dict:
         node.destroy_node()
         rclpy.try_shutdown()
         policy.send_signal(signal.SIGINT)
-        policy.wait(timeout=20)
+        try:
+            policy.wait(timeout=20)
+        except subprocess.TimeoutExpired:  # a node that ignores SIGINT must not outlive the bench
+            policy.kill()
+            policy.wait()
     return {"policy": args.policy, "target": args.target, "boxes": args.boxes, "seed": args.seed,
             "client_executor": args.client_executor, "scene_gap_ms": args.scene_gap_ms,
             "requests": len(round_trip), "warmup_requests": args.warmup, "episodes_started": walk.episode + 1,
