@@ -44,7 +44,7 @@ from .generators import generate, source_layout
 from .instances import Instance
 from .learned import argmax_pair
 from .network import Actor, NetworkConfig, TapNetPP
-from .search import search_pair
+from .search import in_opening, search_pair
 
 
 @dataclass(frozen=True)
@@ -91,7 +91,7 @@ def play(job: Job) -> Labelled:
         env.reset(Instance(f"distill-{seed}", sizes, source_layout(sizes)))
         while not env.done:
             feats: Features = features(env)
-            searched = job.opening == 0 or len(env.containers[-1].placements) < job.opening
+            searched = in_opening(env, job.opening)
             own = None if searched and follow else argmax_pair(scorer, feats)  # a label or a move
             j, k = search_pair(scorer, env, job.k) if searched else own
             out.states.append((feats, (feats.row_of(j), k)))

@@ -50,6 +50,11 @@ def rollout_scores(scorer: Scorer, envs: list[TapEnv]) -> list[tuple[float, floa
     return [final_key(env) for env in envs]
 
 
+def in_opening(env: TapEnv, opening: int | None) -> bool:
+    """Whether the newest container holds fewer than ``opening`` boxes (``0`` or ``None``: always)."""
+    return not opening or len(env.containers[-1].placements) < opening
+
+
 def scored_candidates(scorer: Scorer, env: TapEnv, k: int) -> tuple[list, list, int]:
     """The top-``k`` pairs, the final key of each one's argmax rollout, and the index of the best
     (ties to the higher logit)."""
@@ -83,5 +88,4 @@ class RolloutSearch:
         self.scorer, self.k, self.name, self.opening = scorer, k, name, opening
 
     def select(self, env: TapEnv) -> tuple[int, int]:
-        opened = self.opening is None or len(env.containers[-1].placements) < self.opening
-        return search_pair(self.scorer, env, self.k if opened else 1)
+        return search_pair(self.scorer, env, self.k if in_opening(env, self.opening) else 1)
