@@ -10,13 +10,18 @@ Nothing here imports ROS.
 from __future__ import annotations
 
 import importlib.util
+import json
 import subprocess
+import sys
 from pathlib import Path
 
 from tapnet_policy.nodes.loopback import GUARD, in_loopback_namespace, ros_env, unavailable, wrapped
 
-__all__ = ["in_loopback_namespace", "ros_env", "run_in_loopback", "require_loopback_namespace",
-           "require_ros_graph"]
+__all__ = ["in_loopback_namespace", "ros_env", "run_in_loopback", "run_probe", "report_probe",
+           "require_loopback_namespace", "require_ros_graph"]
+
+PROBE = "PROBE "
+"""Prefix of the line a probe script reports its findings on."""
 
 
 def run_in_loopback(argv: list[str], timeout_s: float, cwd: Path | None = None,
@@ -24,6 +29,24 @@ def run_in_loopback(argv: list[str], timeout_s: float, cwd: Path | None = None,
     """Run ``argv`` to completion in a fresh loopback-only namespace with ``ros_env``; capture text."""
     return subprocess.run(wrapped(argv), env=ros_env(**{GUARD: "1"}, **extra_env), cwd=cwd,
                           capture_output=True, text=True, timeout=timeout_s)
+
+
+def run_probe(script: str, tmp_path_factory, timeout_s: float) -> tuple[Path, dict]:
+    """Run ``script probe OUT`` in a loopback-only namespace, ``OUT`` a fresh folder (logs under
+    ``OUT/ros_log``); returns ``OUT`` and the JSON of the script's last ``PROBE {...}`` line, fails the
+    test with the script's output tails otherwise, and skips it where no ROS graph can run."""
+    require_ros_graph()
+    out = tmp_path_factory.mktemp(Path(script).stem)
+    done = run_in_loopback([sys.executable, script, "probe", str(out)], timeout_s=timeout_s,
+                           ROS_LOG_DIR=str(out / "ros_log"))
+    lines = [line for line in done.stdout.splitlines() if line.startswith(PROBE)]
+    assert done.returncode == 0 and lines, f"{done.stdout[-3000:]}\n{done.stderr[-3000:]}"
+    return out, json.loads(lines[-1][len(PROBE):])
+
+
+def report_probe(seen: dict) -> None:
+    """Print a probe script's findings for :func:`run_probe`."""
+    print(PROBE + json.dumps(seen), flush=True)
 
 
 def require_loopback_namespace() -> None:

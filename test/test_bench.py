@@ -63,6 +63,25 @@ def test_bench__unknown_policy_exits_2(tmp_path, capsys):
     assert "unknown policy 'magic'" in capsys.readouterr().err
 
 
+def test_bench__model_runs_only_with_the_packing_corners_it_was_trained_with(tmp_path, capsys):
+    """A four-corner model (the Table 11 ablation) under the DBL rule alone would see a different
+    action set than it learned on: refused by name, and run when the corners match."""
+    import torch
+    from tapnet_policy.export import export_actor
+    from tapnet_policy.network import NetworkConfig, TapNetPP
+    torch.manual_seed(0)
+    path = tmp_path / "corners4.pt"
+    export_actor(TapNetPP(NetworkConfig()), str(path), {"packing_corners": 4})
+    run = ["--generate", "rand", "--count", "2", "--boxes", "8", "--policy", f"tapnet++:{path}", "--quiet"]
+    assert bench.main(run) == 2
+    assert "trained with 4 packing corner(s); run it with --packing-corners 4" in capsys.readouterr().err
+    out = tmp_path / "r.json"
+    assert bench.main(run + ["--packing-corners", "4", "--out", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    assert doc["config"]["packing_corners"] == 4 and all(r["packed"] >= 1 for r in doc["instances"])
+    assert len(doc["corner_share"]) == 4 and sum(doc["corner_share"]) == pytest.approx(1)
+
+
 def test_speed_bench__writes_rows(tmp_path):
     out = tmp_path / "speed.json"
     assert speed_bench.main(["--count", "1", "--boxes", "10", "20", "--targets", "single",

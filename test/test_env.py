@@ -91,6 +91,33 @@ def test_env__observation_shapes():
     assert obs.valid.dtype == bool and obs.ems_container.shape == (m,)
 
 
+def test_env__four_packing_corners_push_the_box_into_each_bottom_corner_of_the_ems():
+    """The packing-corner ablation (paper Table 11): every EMS is offered once per bottom corner; in
+    the empty container the box goes into each of the container's four corners."""
+    inst = line_instance([[30, 20, 10], [40, 40, 40]])
+    dbl, four = TapEnv(EnvConfig()), TapEnv(EnvConfig(packing_corners=4))
+    one, obs = dbl.reset(inst), four.reset(inst)
+    assert not one.ems_corner.any()
+    np.testing.assert_array_equal(obs.ems[obs.ems_corner == 0], one.ems)
+    np.testing.assert_array_equal(obs.ems_corner, np.tile(np.arange(4), len(one.ems)))
+    j = 0
+    sx, sy, _ = obs.state_sizes[j]
+    corners = []
+    for k in np.flatnonzero(obs.valid[j]):
+        corners.append(tuple(int(v) for v in obs.footprint(j, k)))
+    assert sorted(corners) == sorted([(0, 0), (100 - sx, 0), (0, 100 - sy), (100 - sx, 100 - sy)])
+    assert sorted(obs.corner_used(j, k) for k in np.flatnonzero(obs.valid[j])) == [0, 1, 2, 3]
+    k = int(np.flatnonzero(obs.valid[j] & (obs.ems_corner == 3))[0])
+    four.step(j, k)
+    assert four.placements[0][0].position == (100 - sx, 100 - sy, 0)
+    assert not four.observation.valid[:6].any()
+
+
+def test_env__packing_corners_other_than_one_or_four_are_refused():
+    with pytest.raises(ValueError, match="packing corners must be one of"):
+        TapEnv(EnvConfig(packing_corners=2)).reset(line_instance([[30, 20, 10]]))
+
+
 @pytest.mark.parametrize("target", list(Target))
 def test_env__every_policy_packs_only_valid_stable_boxes(target):
     env = TapEnv(EnvConfig(target=target))

@@ -11,7 +11,7 @@ from tapnet_policy.bench import run_benchmark
 from tapnet_policy.env import EnvConfig, TapEnv
 from tapnet_policy.export import META_FILE, export_actor, read_manifest
 from tapnet_policy.export import main as export_main
-from tapnet_policy.features import LAYOUT_VERSION, PAIR_FEATURES_OF_LAYOUT, collate
+from tapnet_policy.features import EMS_FEATURES_OF_LAYOUT, LAYOUT_VERSION, PAIR_FEATURES_OF_LAYOUT, collate
 from tapnet_policy.instances import make_instances
 from tapnet_policy.learned import NetworkPolicy, argmax_pair
 from tapnet_policy.network import Actor, NetworkConfig, TapNetPP
@@ -72,21 +72,22 @@ def test_load_policy__other_layout_is_refused(exported, tmp_path):
         load_policy(str(path))
 
 
-@pytest.mark.parametrize("layout, joint", [(1, False), (2, False), (2, True)])
-def test_load_policy__older_layout_model_reads_only_its_own_pair_features(tmp_path, layout, joint):
-    """Layouts 2 and 3 appended pair features; an older model (its rest MLP narrower) is served its
-    first ones, and fine-tuning it, also into a network whose pair MLP reads ``S_j`` and ``T_k``,
-    starts from exactly its choices."""
+@pytest.mark.parametrize("layout, joint", [(1, False), (2, False), (2, True), (3, False)])
+def test_load_policy__older_layout_model_reads_only_its_own_features(tmp_path, layout, joint):
+    """Layouts 2 and 3 appended pair features, layout 4 EMS features; an older model (its rest MLP
+    or EMS encoder narrower) is served its first ones, and fine-tuning it, also into a network whose
+    pair MLP reads ``S_j`` and ``T_k``, starts from exactly its choices."""
     torch.manual_seed(6)
     old = TapNetPP(NetworkConfig()).eval()
-    width = PAIR_FEATURES_OF_LAYOUT[layout]
+    width, ems_width = PAIR_FEATURES_OF_LAYOUT[layout], EMS_FEATURES_OF_LAYOUT[layout]
     old.rest[0] = torch.nn.Linear(width, old.rest[0].out_features)
+    old.space_encoder[0] = torch.nn.Linear(ems_width, old.space_encoder[0].out_features)
     path = tmp_path / f"layout{layout}.pt"
     torch.jit.script(Actor(old)).save(str(path), _extra_files={META_FILE: json.dumps({"layout_version": layout})})
     states = seeded_states(8, n_boxes=12, seed=2)
     x = collate(states)
     with torch.no_grad():
-        expected = Actor(old)(**{**x, "pairs": x["pairs"][..., :width]})
+        expected = Actor(old)(**{**x, "pairs": x["pairs"][..., :width], "ems": x["ems"][..., :ems_width]})
         torch.testing.assert_close(load_policy(str(path))(**x), expected)
         tuned = TapNetPP(NetworkConfig(joint_pairs=joint)).eval()
         tuned.load_state_dict(exported_weights(str(path), tuned.rest[0].in_features))

@@ -74,6 +74,15 @@ def test_features__contact_and_gap_columns_hold_each_valid_pairs_values_and_zero
     assert not f.pairs[~f.valid][:, 6:].any()
 
 
+def test_features__ems_rows_carry_their_packing_corner():
+    env = TapEnv(EnvConfig(packing_corners=4))
+    env.reset(make_instances("rand", 1, 8, 2)[0])
+    env.step(*RandomPolicy(2).select(env))
+    f, corner = features(env), env.observation.ems_corner
+    np.testing.assert_array_equal(f.ems[:, -2:], np.stack([corner & 1, corner >> 1], axis=1))
+    assert set(corner.tolist()) == {0, 1, 2, 3}
+
+
 def test_network__invalid_pairs_have_exactly_zero_probability():
     feats = seeded_states(6)
     x = collate(feats)

@@ -157,6 +157,12 @@ def test_args__behaviour_cloning_teacher_is_a_known_heuristic_the_action_can_fol
         ppo.Args(action="state", bc_teacher="max-contact")
 
 
+def test_args__packing_corners_are_one_or_four():
+    with pytest.raises(ValueError, match="--packing-corners 2 is not one of"):
+        ppo.Args(packing_corners=2)
+    assert ppo.Args(packing_corners=4).env_config.packing_corners == 4
+
+
 def test_env_pool__expert_is_the_named_heuristic():
     pool = EnvPool("rand", 8, EnvConfig(), num_envs=2, num_workers=0, seed=3, expert="max-contact")
     pool.reset()

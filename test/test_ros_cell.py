@@ -79,13 +79,7 @@ def test_ros_cell__png_per_episode(cell_run):
 
 @pytest.fixture(scope="module")
 def probe(tmp_path_factory):
-    ros_support.require_ros_graph()
-    out = tmp_path_factory.mktemp("probe")
-    done = ros_support.run_in_loopback([sys.executable, __file__, "probe", str(out)], timeout_s=90,
-                                       ROS_LOG_DIR=str(out / "ros_log"))
-    lines = [l for l in done.stdout.splitlines() if l.startswith("PROBE ")]
-    assert done.returncode == 0 and lines, f"{done.stdout[-3000:]}\n{done.stderr[-3000:]}"
-    return out, json.loads(lines[-1][6:])
+    return ros_support.run_probe(__file__, tmp_path_factory, timeout_s=90)
 
 
 def test_ros_cell__get_next_pick_plans_a_box_of_the_scene(probe):
@@ -178,7 +172,7 @@ def probe_main(out: str) -> None:
         time.sleep(0.5)
         recorder.send_signal(signal.SIGINT)
         seen["recorder_exit"] = recorder.wait(timeout=20)
-        print("PROBE " + json.dumps(seen), flush=True)
+        ros_support.report_probe(seen)
     finally:
         node.destroy_node()
         rclpy.shutdown()

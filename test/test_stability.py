@@ -13,8 +13,8 @@ def valid(container, extent, x, y):
     """
     c = container._compressed
     ems = np.array([[x, y, 0, 100 - x, 100 - y, 100]], dtype=np.int64)
-    ok, z = placement_mask(np.array([extent], np.int64), np.array([True]), ems, 100, c.xs, c.ys, c.h,
-                           c.labels, c.x_cell, c.y_cell, container.shrink, *container.records.arrays())
+    ok, z = placement_mask(np.array([extent], np.int64), np.array([True]), ems, np.zeros(1, np.int64),
+                           100, c.xs, c.ys, c.h, c.labels, c.x_cell, c.y_cell, container.shrink, *container.records.arrays())
     return bool(ok[0, 0]), int(z[0, 0])
 
 
@@ -82,14 +82,16 @@ def test_convex_hull__square_with_inner_points():
     assert in_convex(hull, len(hull), 1.0, 1.0) and not in_convex(hull, len(hull), 2.1, 1.0)
 
 
-def test_stability__every_pair_the_mask_accepts_is_accepted_by_a_fresh_check_and_placed():
+@pytest.mark.parametrize("corners", [1, 4])
+def test_stability__every_pair_the_mask_accepts_is_accepted_by_a_fresh_check_and_placed(corners):
     """The batched mask and ``Container.place`` judge with the same kernel on the same records; a
-    stale compiled copy of the kernel once made them disagree (see ``placement_mask``)."""
+    stale compiled copy of the kernel once made them disagree (see ``placement_mask``). With four
+    packing corners the footprint each is checked at is the observation's own."""
     from tapnet_policy.env import EnvConfig, TapEnv
     from tapnet_policy.instances import make_instances
     from tapnet_policy.settings import Target
     rng, checked = np.random.default_rng(0), 0
-    env = TapEnv(EnvConfig(target=Target.MULTI_LAST))
+    env = TapEnv(EnvConfig(target=Target.MULTI_LAST, packing_corners=corners))
     for inst in make_instances("rand", 4, 20, 11):
         env.reset(inst)
         while not env.done:
@@ -97,8 +99,8 @@ def test_stability__every_pair_the_mask_accepts_is_accepted_by_a_fresh_check_and
             c, n = cont._compressed, len(cont.records.mass)
             for j, k in zip(*np.nonzero(obs.valid)):
                 sx, sy, sz = (int(e) for e in env.extents[j])
-                ok, z = check_placement(c.xs, c.ys, c.h, c.labels, c.x_cell, c.y_cell, int(obs.ems[k, 0]),
-                                        int(obs.ems[k, 1]), sx, sy, sz, cont.shrink, *cont.records.arrays(),
+                x, y = (int(v) for v in obs.footprint(j, k))
+                ok, z = check_placement(c.xs, c.ys, c.h, c.labels, c.x_cell, c.y_cell, x, y, sx, sy, sz, cont.shrink, *cont.records.arrays(),
                                         np.empty((c.h.size, 4)), np.empty(c.h.size, np.int64), np.zeros(n),
                                         np.zeros((n, 2)))
                 assert ok and z == obs.z_rest[j, k]

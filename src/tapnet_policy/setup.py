@@ -28,6 +28,7 @@ setup(
         "tapnet-policy-node = tapnet_policy.nodes.policy_node:main",
         "tapnet-cell-orchestrator = tapnet_policy.nodes.orchestrator_node:main",
         "tapnet-recorder = tapnet_policy.nodes.recorder_node:main",
+        "tapnet-bag-play = tapnet_policy.nodes.bag_player_node:main",
         "tapnet-pick-bench = tapnet_policy.nodes.pick_bench:main",
     ]},
 )

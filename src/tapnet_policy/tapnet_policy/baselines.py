@@ -36,7 +36,8 @@ def placement_keys(env: TapEnv, j: np.ndarray, k: np.ndarray) -> dict[str, np.nd
     highest = np.array([cont.heightmap.max() for cont in env.containers], dtype=np.int64)[c]
     length, width, _ = env.config.container_size
     step_c = (packed + volume) / (length * width * np.maximum(highest, top))
-    return {"top": top, "volume": volume, "z": z, "x": obs.ems[k, 0], "y": obs.ems[k, 1],
+    x, y = obs.footprint(j, k)
+    return {"top": top, "volume": volume, "z": z, "x": x, "y": y,
             "container": c, "step_C": step_c}
 
 

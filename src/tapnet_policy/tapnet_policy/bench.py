@@ -7,6 +7,10 @@ writes them as JSON::
                  "ms_per_decision": {...}},
      "instances": [{"id", "C", "N_t", "delta_N_t", "packed"}, ...], "config": {...}}
 
+With four packing corners (``--packing-corners 4``) it adds ``"corner_share"``: the share of
+placements in each bottom corner of their EMS (DBL, far x, far y, far x and y; see
+:meth:`tapnet_policy.env.Observation.corner_used`).
+
 A decision is the policy's choice plus the environment step that prepares the next one (EMS,
 precedence and validity masks), so network and heuristic timings compare like with like.
 """
@@ -22,10 +26,11 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from .container import PACKING_CORNERS
 from .env import EnvConfig, TapEnv
 from .files import write_json
 from .instances import InstanceError, InstanceFile, load_instances, make_instances
-from .policies import make_policy
+from .policies import make_policy, packing_corners_of
 from .render import render_containers
 from .settings import Target
 
@@ -48,14 +53,17 @@ def run_benchmark(instances, policy, config: EnvConfig, render_dir=None, progres
     """
     torch.set_num_threads(1)
     env = TapEnv(config)
-    rows, decision_ms = [], []
+    rows, decision_ms, corners = [], [], np.zeros(4, dtype=int)
     for inst in tqdm(instances, desc=f"{policy.name} {config.target.value}", disable=not progress,
                      unit="inst"):
         env.reset(inst)
         while not env.done:
+            obs = env.observation
             t0 = time.perf_counter()
-            env.step(*policy.select(env))
+            pair = policy.select(env)
+            env.step(*pair)
             decision_ms.append(1e3 * (time.perf_counter() - t0))
+            corners[obs.corner_used(*pair)] += 1
         m = env.metrics()
         rows.append({"id": inst.id, "C": m.C, "N_t": m.N_t, "delta_N_t": m.delta_N_t,
                      "packed": m.packed, "boxes": m.total})
@@ -65,7 +73,10 @@ def run_benchmark(instances, policy, config: EnvConfig, render_dir=None, progres
                               f"{inst.id} · {policy.name} · {config.target.value}")
     summary = {key: mean_sem(r[key] for r in rows) for key in ("C", "N_t", "delta_N_t", "packed")}
     summary["ms_per_decision"] = mean_sem(decision_ms)
-    return {"summary": summary, "instances": rows}
+    doc = {"summary": summary, "instances": rows}
+    if config.packing_corners > 1:
+        doc["corner_share"] = (corners / max(1, corners.sum())).tolist()
+    return doc
 
 
 def format_table(doc: dict) -> str:
@@ -95,6 +106,8 @@ def _parse_args(argv):
     p.add_argument("--container", type=int, nargs=3, metavar=("L", "W", "H"),
                    help="container size for generated instances (default 100 100 100)")
     p.add_argument("--no-constrained-ems", action="store_true", help="original EMS only (ablation)")
+    p.add_argument("--packing-corners", type=int, choices=PACKING_CORNERS, default=1,
+                   help="bottom corners of an EMS a box may go to: 1 (DBL) or 4 (ablation)")
     p.add_argument("--out", help="write the result JSON here")
     p.add_argument("--render", metavar="DIR", help="write a PNG of each packed instance here")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -120,8 +133,13 @@ def main(argv=None) -> int:
         instances, size, gripper = _instances(args)
         policy = make_policy(args.policy, args.seed, target=Target(args.target),
                              source=args.generate or args.source_kind)
+        trained = packing_corners_of(policy)
+        if trained != args.packing_corners and trained != 1:
+            raise ValueError(f"policy {args.policy!r} was trained with {trained} packing corner(s); "
+                             f"run it with --packing-corners {trained}")
         config = EnvConfig(container_size=size, target=Target(args.target), gripper_width=gripper,
-                           constrained_ems=not args.no_constrained_ems)
+                           constrained_ems=not args.no_constrained_ems,
+                           packing_corners=args.packing_corners)
         if args.render:
             os.makedirs(args.render, exist_ok=True)
         doc = run_benchmark(instances, policy, config, args.render, progress=not args.quiet)
@@ -131,8 +149,12 @@ def main(argv=None) -> int:
     doc["config"] = {"policy": args.policy, "target": args.target, "container_size": list(size),
                      "instances": args.instances or f"generate {args.generate} x{args.count} "
                      f"n={args.boxes} seed={args.seed}", "set": args.set,
-                     "constrained_ems": not args.no_constrained_ems}
+                     "constrained_ems": not args.no_constrained_ems,
+                     "packing_corners": args.packing_corners}
     print(format_table(doc))
+    if "corner_share" in doc:
+        print("placements by packing corner (DBL, far x, far y, far x and y): "
+              + ", ".join(f"{100 * share:.0f} %" for share in doc["corner_share"]))
     if args.out:
         write_json(args.out, doc)
         print(f"wrote {args.out}")

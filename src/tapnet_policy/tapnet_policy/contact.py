@@ -89,8 +89,8 @@ def placements(env, j: np.ndarray, k: np.ndarray) -> tuple:
     ``(j, k)``; build them once to run both."""
     obs = env.observation
     heightmaps = np.stack([c.heightmap for c in env.containers]).astype(np.int64)
-    return (heightmaps, obs.ems_container[k].astype(np.int64),
-            obs.ems[k, 0].astype(np.int64), obs.ems[k, 1].astype(np.int64),
+    x, y = obs.footprint(j, k)
+    return (heightmaps, obs.ems_container[k].astype(np.int64), x.astype(np.int64), y.astype(np.int64),
             obs.z_rest[j, k].astype(np.int64), np.ascontiguousarray(obs.state_sizes[j], dtype=np.int64))
 
 

@@ -2,7 +2,9 @@
 
 Grid units throughout; the container frame has its origin at the inner deepest-bottom-left corner.
 A box goes to the deepest-bottom-left (DBL) corner of an EMS ``[cx, cy, cz, dx, dy, dz]``: its footprint
-starts at ``(cx, cy)`` and it comes to rest on the highest cell under that footprint.
+starts at ``(cx, cy)`` and it comes to rest on the highest cell under that footprint. With four
+packing corners (the paper's Table 11 ablation) every EMS is offered four times, once per bottom
+corner the box is pushed into (:func:`tapnet_policy.stability.footprint_corner`).
 """
 from __future__ import annotations
 
@@ -15,6 +17,10 @@ from tapnet_perception.heightmap import compress, empty_heightmap
 
 from .stability import SHRINK, SupportRecords, check_placement, contacts, footprint_cells, \
     placement_mask, record_placement, resting_height
+
+
+PACKING_CORNERS = (1, 4)
+"""How many bottom corners of an EMS a box may be packed into: the DBL corner alone, or all four."""
 
 
 @dataclass(frozen=True)
@@ -35,13 +41,17 @@ class Container:
     """State of one container: height map, top-box slot map, placements and support records.
 
     ``size`` is ``(L, W, H)`` in grid units; ``n_boxes`` bounds how many boxes it can ever hold (the
-    instance size). ``constrained`` adds the paper's constrained EMS to the original ones.
+    instance size). ``constrained`` adds the paper's constrained EMS to the original ones;
+    ``corners`` (1 or 4) is how many packing corners each EMS is offered with.
     """
 
     def __init__(self, size=(100, 100, 100), n_boxes: int = 100, constrained: bool = True,
-                 shrink: float = SHRINK):
+                 shrink: float = SHRINK, corners: int = 1):
+        if corners not in PACKING_CORNERS:
+            raise ValueError(f"packing corners must be one of {PACKING_CORNERS}, not {corners}")
         self.size = tuple(int(s) for s in size)
         self.constrained = constrained
+        self.corners = corners
         self.shrink = shrink
         self.heightmap = empty_heightmap(self.size[0], self.size[1])
         self.slots = np.full(self.size[:2], -1, dtype=np.int32)
@@ -51,7 +61,9 @@ class Container:
 
     def _refresh(self) -> None:
         self._compressed = compress(self.heightmap, self.slots)
-        self._ems = ems_from_compressed(self._compressed, self.size[2], self.constrained)
+        ems = ems_from_compressed(self._compressed, self.size[2], self.constrained)
+        self._ems = np.repeat(ems, self.corners, axis=0)
+        self._corner = np.tile(np.arange(self.corners, dtype=np.int8), len(ems))
 
     @property
     def volume(self) -> int:
@@ -68,8 +80,13 @@ class Container:
 
     @property
     def ems(self) -> np.ndarray:
-        """Candidate EMS ``(M, 6)`` int32 of the current state."""
+        """Candidate EMS ``(M, 6)`` int32 of the current state (each repeated once per packing corner)."""
         return self._ems
+
+    @property
+    def ems_corner(self) -> np.ndarray:
+        """``(M,) int8``: the packing corner each candidate EMS is offered with."""
+        return self._corner
 
     def evaluate(self, extents: np.ndarray, state_ok: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Which (oriented box, EMS) pairs are valid, and where each box would rest.
@@ -80,8 +97,9 @@ class Container:
         """
         c = self._compressed
         return placement_mask(np.ascontiguousarray(extents, dtype=np.int64), state_ok,
-                               self._ems.astype(np.int64), self.size[2], c.xs, c.ys, c.h, c.labels,
-                               c.x_cell, c.y_cell, self.shrink, *self.records.arrays())
+                              self._ems.astype(np.int64), self._corner.astype(np.int64), self.size[2],
+                              c.xs, c.ys, c.h, c.labels, c.x_cell, c.y_cell, self.shrink,
+                              *self.records.arrays())
 
     def place(self, box: int, state: int, extent, x: int, y: int) -> Placement:
         """Put a box of ``extent`` with footprint corner ``(x, y)``; it rests where it lands.

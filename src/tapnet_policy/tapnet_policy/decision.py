@@ -134,7 +134,8 @@ def decide(env: TapEnv, policy, faces: np.ndarray, world_T_boxes: np.ndarray) ->
     normal_z = np.asarray(world_T_boxes)[index, 2, axis]
     side = max(sides, key=lambda s: normal_z * (2 * s - 1))
     ems = tuple(int(v) for v in obs.ems[k])
-    corner = (ems[0], ems[1], int(obs.z_rest[j, k]))
+    x, y = obs.footprint(j, k)
+    corner = (int(x), int(y), int(obs.z_rest[j, k]))
     score = float(getattr(policy, "last_score", 0.0) or 0.0)
     return Decision(index, state, 2 * side - 1, int(obs.ems_container[k]), corner,
                     tuple(int(v) for v in obs.state_sizes[j]), ems, score)

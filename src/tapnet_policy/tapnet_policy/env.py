@@ -5,8 +5,9 @@ wraps it as a gymnasium environment with padded observations.
 
 One step: the policy picks a pair ``(j, k)`` of a box packing state ``j = 6 i + s`` and a candidate EMS
 ``k``; box ``i`` is taken from the source in state ``s`` and dropped at the EMS's deepest-bottom-left
-corner. A pair is valid when the box is still in the source, accessible along the state's axis
-(precedence, paper sec. 3.1), fits in the EMS and under the lid, and rests stably
+corner (or, with ``packing_corners=4``, at the bottom corner the candidate EMS is offered with). A
+pair is valid when the box is still in the source, accessible along the state's axis (precedence,
+paper sec. 3.1), fits in the EMS and under the lid, and rests stably
 (:mod:`tapnet_policy.stability`). Only valid pairs may be chosen.
 """
 from __future__ import annotations
@@ -39,6 +40,9 @@ class EnvConfig:
     """Add the paper's constrained EMS to the original EMS (the ablation turns it off)."""
     shrink: float = SHRINK
     """Scale of the contact hull the centre of mass must lie in (stability rule)."""
+    packing_corners: int = 1
+    """Bottom corners of an EMS a box may be packed into: 1, the DBL corner (the paper's rule), or 4,
+    each EMS offered once per corner (the paper's Table 11 ablation)."""
 
 
 @dataclass(frozen=True)
@@ -51,6 +55,8 @@ class Observation:
     - ``state_accessible (N,) bool``: alive and accessible along the state's grasp axis.
     - ``ems (M, 6) int32``: ``E_k = [cx, cy, cz, dx, dy, dz]`` in its container's frame.
     - ``ems_container (M,) int32``: index of the container the EMS lies in.
+    - ``ems_corner (M,) int8``: the packing corner the EMS is offered with (0: DBL; bit 0 far x,
+      bit 1 far y); all zero with one packing corner.
     - ``valid (N, M) bool``: the validity mask ``V``.
     - ``z_rest (N, M) int32``: height the box would rest at (meaningful where valid).
     - ``heightmap (L, W) int32``: the newest container's height map.
@@ -62,9 +68,26 @@ class Observation:
     state_accessible: np.ndarray
     ems: np.ndarray
     ems_container: np.ndarray
+    ems_corner: np.ndarray
     valid: np.ndarray
     z_rest: np.ndarray
     heightmap: np.ndarray
+
+    def footprint(self, j, k) -> tuple[np.ndarray, np.ndarray]:
+        """Footprint min corners ``(x, y)`` of states ``j`` packed at EMS ``k`` (arrays or scalars):
+        :func:`tapnet_policy.stability.footprint_corner`, the mask's own rule, for many pairs at once."""
+        ems, corner = self.ems[k], self.ems_corner[k]
+        sizes = self.state_sizes[j]
+        x = ems[..., 0] + np.where(corner & 1, ems[..., 3] - sizes[..., 0], 0)
+        y = ems[..., 1] + np.where(corner & 2, ems[..., 4] - sizes[..., 1], 0)
+        return x, y
+
+    def corner_used(self, j: int, k: int) -> int:
+        """The bottom corner of EMS ``k`` that state ``j``'s box really sits in: bit 0 when it is
+        pushed off the EMS's near x side, bit 1 off its near y side. A box as long as its EMS is in
+        both corners of that side and counts as near, so a corner offered in name only counts as DBL."""
+        x, y = self.footprint(j, k)
+        return int(x != self.ems[k, 0]) + 2 * int(y != self.ems[k, 1])
 
 
 class TapEnv:
@@ -135,7 +158,8 @@ class TapEnv:
             raise ValueError(f"pair (state {j}, EMS {k}) is not valid in this state")
         box, state = divmod(int(j), N_STATES)
         c = int(obs.ems_container[k])
-        self.containers[c].place(box, state, self.extents[j], int(obs.ems[k, 0]), int(obs.ems[k, 1]))
+        x, y = obs.footprint(j, k)
+        self.containers[c].place(box, state, self.extents[j], int(x), int(y))
         self.alive[box] = False
         self._evaluations[c] = None
         self._observe()
@@ -183,7 +207,8 @@ class TapEnv:
     def _open_container(self, capacity: int | None = None) -> None:
         """Add an empty container with room for ``capacity`` boxes (default: the source's)."""
         self.containers.append(Container(self.config.container_size, capacity or self.n,
-                                         self.config.constrained_ems, self.config.shrink))
+                                         self.config.constrained_ems, self.config.shrink,
+                                         self.config.packing_corners))
         self._evaluations.append(None)
 
     def _usable(self) -> list[int]:
@@ -210,6 +235,7 @@ class TapEnv:
             ems=np.concatenate([self.containers[c].ems for c in usable]),
             ems_container=np.concatenate([np.full(len(self.containers[c].ems), c, np.int32)
                                           for c in usable]),
+            ems_corner=np.concatenate([self.containers[c].ems_corner for c in usable]),
             valid=np.concatenate(valid, axis=1),
             z_rest=np.concatenate([self._evaluations[c][1] for c in usable], axis=1),
             heightmap=self.containers[-1].heightmap,

@@ -20,7 +20,7 @@ from .baselines import greedy_ems_of_each_state
 from .contact import contact_areas, gap_volumes, placements
 from .env import TapEnv
 
-LAYOUT_VERSION = 3
+LAYOUT_VERSION = 4
 """Version of the feature layout below; bump it whenever a field or its meaning changes."""
 
 GLOBAL_FEATURES = 4
@@ -32,17 +32,21 @@ BOX_FEATURES = 4 + 3 + PRECEDENCE_ROWS + GLOBAL_FEATURES
 the globals."""
 STATE_FEATURES = 7
 """``[b_j / container (3), accessible, vertical axis one-hot (3)]``."""
-EMS_FEATURES = 8
-"""``[E_k / container (6), in the newest container, containers opened after it / 4]``."""
+EMS_FEATURES = 10
+"""``[E_k / container (6), in the newest container, containers opened after it / 4, packed against
+the far x side, against the far y side]`` (the last two are the packing corner, zero for DBL)."""
 PAIR_FEATURES = 11
 """``[z_rest / H, top / H, (z_rest - EMS bottom) / H, container top after the placement / H,
 box volume / V_t, container's packed volume / V_t]`` (what the step compactness is made of), then
 the contact of :mod:`tapnet_policy.contact`: ``[bottom contact / footprint, side contact / side
 area, (bottom + side contact) / (L W)]``, then the space sealed off under the box: ``[gap volume /
 box volume, gap volume / V_t]`` (all zero on invalid pairs)."""
-PAIR_FEATURES_OF_LAYOUT = {1: 6, 2: 9, LAYOUT_VERSION: PAIR_FEATURES}
+PAIR_FEATURES_OF_LAYOUT = {1: 6, 2: 9, 3: 11, LAYOUT_VERSION: PAIR_FEATURES}
 """Pair features each layout reads. Layouts 2 and 3 only appended features (contact, then the gap)
 to the one before, so an older model is served its first ones (:mod:`tapnet_policy.policy_io`)."""
+EMS_FEATURES_OF_LAYOUT = {1: 8, 2: 8, 3: 8, LAYOUT_VERSION: EMS_FEATURES}
+"""EMS features each layout reads: layout 4 appended the packing corner, which is zero for every
+EMS of a DBL-only environment, so an older model is served its first ones there unchanged."""
 
 
 @dataclass(frozen=True)
@@ -110,7 +114,8 @@ def features(env: TapEnv, action: str = "pair") -> Features:
     states = np.concatenate([b / size, obs.state_accessible[rows, None], axis], axis=1)
     last = len(env.containers) - 1
     age = (last - obs.ems_container).astype(np.float32)[:, None]
-    ems = np.concatenate([obs.ems / np.tile(size, 2), age == 0, age / 4], axis=1)
+    far = np.stack([obs.ems_corner & 1, obs.ems_corner & 2], axis=1) > 0
+    ems = np.concatenate([obs.ems / np.tile(size, 2), age == 0, age / 4, far], axis=1)
     z = obs.z_rest[rows].astype(np.float32)
     top = z + b[:, 2:3]
     highest = np.array([c.heightmap.max() for c in env.containers], np.float32)[obs.ems_container]

@@ -27,6 +27,8 @@ class TapGymEnv(gym.Env):
     - ``state_mask``: ``(N,) int8``, 1 where box ``i`` exists and is still in the source.
     - ``ems``: ``(M, 6) float32``, ``E_k = [cx, cy, cz, dx, dy, dz]`` in grid units, zero for padding.
     - ``ems_container``: ``(M,) int32``, the container each EMS lies in (0 = first opened).
+    - ``ems_corner``: ``(M,) int8``, the packing corner the EMS is offered with (0 = DBL; see
+      :class:`tapnet_policy.env.Observation`).
     - ``ems_mask``: ``(M,) int8``, 1 for a real EMS.
     - ``valid``: ``(N, M) int8``, the validity mask V: the box is in the source, accessible along the
       state's axis, fits the EMS under the lid, and rests stably.
@@ -60,6 +62,7 @@ class TapGymEnv(gym.Env):
             "state_mask": spaces.MultiBinary(n_states),
             "ems": spaces.Box(0.0, top, (max_ems, 6), np.float32),
             "ems_container": spaces.Box(0, np.iinfo(np.int32).max, (max_ems,), np.int32),
+            "ems_corner": spaces.Box(0, 3, (max_ems,), np.int8),
             "ems_mask": spaces.MultiBinary(max_ems),
             "valid": spaces.MultiBinary((n_states, max_ems)),
         })
@@ -105,6 +108,7 @@ class TapGymEnv(gym.Env):
             "state_mask": np.zeros(n_states, np.int8),
             "ems": np.zeros((self.max_ems, 6), np.float32),
             "ems_container": np.zeros(self.max_ems, np.int32),
+            "ems_corner": np.zeros(self.max_ems, np.int8),
             "ems_mask": np.zeros(self.max_ems, np.int8),
             "valid": np.zeros((n_states, self.max_ems), np.int8),
         }
@@ -113,6 +117,7 @@ class TapGymEnv(gym.Env):
         out["state_mask"][:6 * n] = obs.state_alive
         out["ems"][:kept] = obs.ems[self._ems_index]
         out["ems_container"][:kept] = obs.ems_container[self._ems_index]
+        out["ems_corner"][:kept] = obs.ems_corner[self._ems_index]
         out["ems_mask"][:kept] = 1
         out["valid"][:6 * n, :kept] = obs.valid[:, self._ems_index]
         return out

@@ -104,7 +104,7 @@ def _rejected_pairs(env: TapEnv, rng: np.random.Generator, count: int) -> list[t
     for pick in rng.permutation(len(j))[:4 * count]:
         jj, kk = int(j[pick]), int(k[pick])
         c = env.containers[int(obs.ems_container[kk])]
-        x, y = int(obs.ems[kk, 0]), int(obs.ems[kk, 1])
+        x, y = (int(v) for v in obs.footprint(jj, kk))
         sx, sy, sz = (int(v) for v in ext[jj])
         z = int(c.heightmap[x:x + sx, y:y + sy].max())
         if z > 0 and z + sz <= env.config.container_size[2]:
@@ -129,8 +129,8 @@ def check_against_physics(episodes: int, boxes: int, seed: int, rejected_per_ste
                 for j, k, z in _rejected_pairs(env, rng, rejected_per_step):
                     obs = env.observation
                     c = env.containers[int(obs.ems_container[k])]
-                    trial = Placement(box=j // 6, state=j % 6,
-                                      position=(int(obs.ems[k, 0]), int(obs.ems[k, 1]), z),
+                    x, y = (int(v) for v in obs.footprint(j, k))
+                    trial = Placement(box=j // 6, state=j % 6, position=(x, y, z),
                                       extent=tuple(int(v) for v in obs.state_sizes[j]))
                     counts[2] += 1
                     counts[3] += moved_in_physics(client, c.placements + [trial])

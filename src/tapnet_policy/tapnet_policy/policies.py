@@ -64,6 +64,12 @@ def shipped_model(source: str, target: Target, action: str = "pair", models_dir:
                      f"give one as {policy}:PATH")
 
 
+def packing_corners_of(policy: Policy) -> int:
+    """The packing corners (:class:`tapnet_policy.env.EnvConfig`) a learned policy's model was trained
+    with, so that it runs on the action set it learned; 1 for a heuristic, which takes either."""
+    return getattr(getattr(policy, "scorer", None), "meta", {}).get("packing_corners", 1)
+
+
 def make_policy(spec: str, seed: int = 0, target: Target | None = None,
                 source: str | None = None) -> Policy:
     """Build the policy that ``spec`` names; ``ValueError`` for an unknown name or a bad artifact.

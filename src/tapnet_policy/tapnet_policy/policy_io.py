@@ -13,7 +13,7 @@ import warnings
 import torch
 
 from .export import META_FILE
-from .features import LAYOUT_VERSION, PAIR_FEATURES_OF_LAYOUT
+from .features import EMS_FEATURES, EMS_FEATURES_OF_LAYOUT, LAYOUT_VERSION, PAIR_FEATURES_OF_LAYOUT
 
 
 class ModelFileError(ValueError):
@@ -23,15 +23,17 @@ class ModelFileError(ValueError):
 class LoadedActor:
     """An exported actor: ``actor(**collate(batch)) -> (B, Ns * M)`` logits; ``meta`` its metadata.
 
-    A model of an earlier layout that this code still serves reads only its own pair features.
+    A model of an earlier layout that this code still serves reads only its own EMS and pair features.
     """
 
     def __init__(self, module, meta: dict):
         self._module = module
         self.meta = meta
+        self._ems_features = EMS_FEATURES_OF_LAYOUT[meta["layout_version"]]
         self._pair_features = PAIR_FEATURES_OF_LAYOUT[meta["layout_version"]]
 
     def __call__(self, **batch) -> torch.Tensor:
+        batch["ems"] = batch["ems"][..., :self._ems_features]
         batch["pairs"] = batch["pairs"][..., :self._pair_features]
         return self._module(**batch)
 
@@ -65,10 +67,10 @@ def exported_weights(path: str, pair_inputs: int) -> dict:
     for fine-tuning a network whose pair MLP reads ``pair_inputs`` values; ``ModelFileError`` as
     :func:`load_policy`.
 
-    A model of an earlier layout gets zero weights for the pair features it never read, and one
-    without the joint pair inputs zero weights for ``S_j`` and ``T_k``, so the fine-tuning starts from
-    exactly the old model's choices. Both come after the old inputs, so zero columns appended
-    cover either.
+    A model of an earlier layout gets zero weights for the EMS and pair features it never read, and
+    one without the joint pair inputs zero weights for ``S_j`` and ``T_k``, so the fine-tuning starts
+    from exactly the old model's choices. All come after the old inputs, so zero columns appended
+    cover each.
     """
     loaded = load_policy(path)
     weights = {name.removeprefix("net."): value for name, value in loaded._module.state_dict().items()}
@@ -78,6 +80,11 @@ def exported_weights(path: str, pair_inputs: int) -> dict:
         raise ModelFileError(f"{path}: its pair MLP reads {first.shape[1]} values, the network to "
                              f"fine-tune {pair_inputs}; only a model without joint pair inputs can "
                              f"be widened")
-    missing = pair_inputs - first.shape[1]
-    weights["rest.0.weight"] = torch.cat([first, first.new_zeros(first.shape[0], missing)], dim=1)
+    weights["rest.0.weight"] = _widened(first, pair_inputs)
+    weights["space_encoder.0.weight"] = _widened(weights["space_encoder.0.weight"], EMS_FEATURES)
     return weights
+
+
+def _widened(weight: torch.Tensor, inputs: int) -> torch.Tensor:
+    """``weight`` with zero columns appended up to ``inputs``."""
+    return torch.cat([weight, weight.new_zeros(weight.shape[0], inputs - weight.shape[1])], dim=1)

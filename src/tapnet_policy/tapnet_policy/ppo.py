@@ -30,6 +30,7 @@ from tqdm import tqdm
 
 from .baselines import HEURISTICS
 from .bench import run_benchmark
+from .container import PACKING_CORNERS
 from .env import EnvConfig
 from . import expert_iteration
 from .env_pool import EnvPool
@@ -138,6 +139,9 @@ class Args:
     (``--init-from``) into more of them than it has starts from exactly its choices."""
     constrained_ems: bool = True
     """Offer the paper's constrained EMS besides the original ones (off: the ablation)."""
+    packing_corners: int = 1
+    """Bottom corners of an EMS a box may be packed into, 1 (DBL) or 4 (the packing-corner ablation,
+    :class:`tapnet_policy.env.EnvConfig`)."""
     action: str = "pair"
     """``pair``: TAP-Net++; ``state``: the TAP-Net baseline, which chooses the box state and places
     it by the Greedy EMS rule (:data:`tapnet_policy.features.ACTIONS`)."""
@@ -165,6 +169,8 @@ class Args:
             raise ValueError("the TAP-Net baseline places by the Greedy EMS rule: it can only clone greedy-ems")
         if self.action == "state" and self.distill_minutes > 0:
             raise ValueError("search distillation ranks (box state, EMS) pairs; it needs --action pair")
+        if self.packing_corners not in PACKING_CORNERS:
+            raise ValueError(f"--packing-corners {self.packing_corners} is not one of {PACKING_CORNERS}")
         if not 0 <= self.distill_minutes < self.minutes:
             raise ValueError(f"--distill-minutes {self.distill_minutes} must be in [0, --minutes)")
 
@@ -178,7 +184,8 @@ class Args:
 
     @property
     def env_config(self) -> EnvConfig:
-        return EnvConfig(target=self.target, constrained_ems=self.constrained_ems)
+        return EnvConfig(target=self.target, constrained_ems=self.constrained_ems,
+                         packing_corners=self.packing_corners)
 
 
 LOG_FIELDS = ["phase", "update", "steps", "minutes", "train_C", "loss", "value_loss", "entropy",
@@ -481,6 +488,7 @@ def train(args: Args, argv: list[str] | None = None) -> dict:
                         "precedence_attention": args.precedence_attention,
                         "joint_pairs": args.joint_pairs, "cross_layers": args.cross_layers},
             "action": args.action, "constrained_ems": args.constrained_ems,
+            "packing_corners": args.packing_corners,
             "initialised_from": args.init_from or None})
     return state["best"]
 

@@ -71,6 +71,16 @@ class SupportRecords:
 
 
 @numba.njit(cache=True)
+def footprint_corner(ems, corner, sx, sy):
+    """Where a box of footprint ``(sx, sy)`` goes in EMS ``[cx, cy, cz, dx, dy, dz]``: its footprint's
+    min corner ``(x, y)``. Packing corner 0 aligns the deepest-bottom-left corners (the paper's rule);
+    bit 0 of ``corner`` pushes the box against the EMS's far x side instead, bit 1 its far y side."""
+    x = ems[0] + (ems[3] - sx if corner & 1 else 0)
+    y = ems[1] + (ems[4] - sy if corner & 2 else 0)
+    return x, y
+
+
+@numba.njit(cache=True)
 def footprint_cells(x_cell, y_cell, x0, y0, sx, sy):
     """Compressed-cell index ranges ``[i0, i1) x [j0, j1)`` covered by a footprint."""
     return x_cell[x0], x_cell[x0 + sx - 1] + 1, y_cell[y0], y_cell[y0 + sy - 1] + 1
@@ -226,10 +236,12 @@ def check_placement(xs, ys, hc, labels, x_cell, y_cell, x0, y0, sx, sy, sz, shri
 
 
 @numba.njit(cache=True)
-def placement_mask(extents, state_ok, ems, height, xs, ys, hc, labels, x_cell, y_cell, shrink,
-                    mass, center, load, load_moment, on_floor, hull, hull_n, sup_id, sup_frac,
-                    sup_point, sup_n):
+def placement_mask(extents, state_ok, ems, corner, height, xs, ys, hc, labels, x_cell, y_cell,
+                   shrink, mass, center, load, load_moment, on_floor, hull, hull_n, sup_id, sup_frac,
+                   sup_point, sup_n):
     """Validity ``(N, M)`` and resting height ``(N, M)`` of every (oriented box, EMS) pair.
+
+    ``corner (M,)`` is each candidate's packing corner (:func:`footprint_corner`).
 
     It lives here, beside :func:`check_placement`, on purpose: numba's on-disk cache of a kernel is
     invalidated only by changes to the kernel's own file, so a caller cached in another module kept
@@ -249,7 +261,7 @@ def placement_mask(extents, state_ok, ems, height, xs, ys, hc, labels, x_cell, y
         for k in range(m):
             if sx > ems[k, 3] or sy > ems[k, 4]:
                 continue
-            x0, y0 = ems[k, 0], ems[k, 1]
+            x0, y0 = footprint_corner(ems[k], corner[k], sx, sy)
             i0, i1, j0, j1 = footprint_cells(x_cell, y_cell, x0, y0, sx, sy)
             z = resting_height(hc, i0, i1, j0, j1)
             if z + sz > height:

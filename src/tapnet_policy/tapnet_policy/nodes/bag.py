@@ -39,6 +39,14 @@ def qos(kind: str) -> Qos:
                _INFINITE, False)
 
 
+def kind_of(offered: Qos) -> str:
+    """The topic kind whose :func:`qos` is ``offered`` (the inverse, for a bag recorded here)."""
+    for kind in ("latched", "sensor", "reliable", "default"):
+        if qos(kind) == offered:
+            return kind
+    raise ValueError(f"QoS {offered} is none of the recorder's topic kinds")
+
+
 class BagWriter:
     """An open MCAP bag at ``path`` (a new folder) with one connection per topic."""
 

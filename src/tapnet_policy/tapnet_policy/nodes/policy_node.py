@@ -29,7 +29,7 @@ from tapnet_perception.precedence import Precedence
 from visualization_msgs.msg import MarkerArray
 
 from ..env import EnvConfig, TapEnv
-from ..policies import make_policy
+from ..policies import make_policy, packing_corners_of
 from ..settings import Target
 from .. import decision
 
@@ -75,7 +75,8 @@ class PolicyNode(Node):
             self.declare_parameter("source_wall_top_z", 1.0).value)
         torch.set_num_threads(self.declare_parameter("inference_threads", 1).value)
         self.policy = make_policy(spec, seed, target, source)
-        self.env = TapEnv(EnvConfig(container_size=size, target=target))
+        self.env = TapEnv(EnvConfig(container_size=size, target=target,
+                                    packing_corners=packing_corners_of(self.policy)))
         self.scene: Scene | None = None
         self.cell: CellState | None = None
         self.create_subscription(SourceScene, "source_scene", self.on_scene, LATCHED)
