@@ -18,7 +18,8 @@ import ros_support  # noqa: E402
 
 TOPICS = [("cell_state", "tapnet_interfaces/msg/CellState", "latched"),
           ("joint_states", "sensor_msgs/msg/JointState", "default"),
-          ("camera/image", "sensor_msgs/msg/Image", "reliable")]
+          ("camera/image", "sensor_msgs/msg/Image", "reliable"),
+          ("camera/depth", "sensor_msgs/msg/Image", "sensor")]
 
 
 def write_bag(path: Path) -> dict[str, list[bytes]]:
@@ -41,6 +42,7 @@ def write_bag(path: Path) -> dict[str, list[bytes]]:
             messages["cell_state"] = CellState(status=f"running {i}")
         if i % 3 == 0:
             messages["camera/image"] = Image(height=4, width=4, encoding="mono8", step=4, data=bytes(range(i, i + 16)))
+            messages["camera/depth"] = Image(height=2, width=2, encoding="16UC1", step=4, data=bytes(range(i, i + 8)))
         for topic, msg in messages.items():
             data = serialize_message(msg)
             bag.write(topic, t, data)
@@ -73,20 +75,25 @@ def test_bag_play__replayed_bag_records_again_message_for_message_in_order(round
     out, seen = round_trip
     assert seen["player_exit"] == 0 and seen["recorder_exit"] == 0
     original, again = read_bag(out / "original"), read_bag(out / "again")
-    assert {t: len(m) for t, m in original.items()} == {"cell_state": 3, "joint_states": 12, "camera/image": 4}
+    assert {t: len(m) for t, m in original.items()} == {"cell_state": 3, "joint_states": 12, "camera/image": 4,
+                                                         "camera/depth": 4}
     assert again == original
 
 
-def test_bag_play__topics_keep_their_recorded_qos(round_trip):
+def test_bag_play__topics_keep_their_recorded_history_and_durability_and_are_offered_reliable(round_trip):
+    """Reliable so that a reliable reader (the cell's perception reads its cameras so) matches a topic
+    the recorder took best effort; a best-effort reader (the recorder on camera/depth) matches too."""
+    from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
     from rosbags.rosbag2 import Reader
+    from tapnet_policy.nodes.bag_player_node import playback_qos
 
     out, _ = round_trip
     with Reader(out / "original") as reader:
-        from tapnet_policy.nodes.bag_player_node import recorded_qos
-        from rclpy.qos import DurabilityPolicy
-        qos = {c.topic: recorded_qos(c) for c in reader.connections}
+        qos = {c.topic: playback_qos(c) for c in reader.connections}
     assert qos["cell_state"].durability == DurabilityPolicy.TRANSIENT_LOCAL and qos["cell_state"].depth == 1
     assert qos["joint_states"].durability == DurabilityPolicy.VOLATILE and qos["joint_states"].depth == 10
+    assert qos["camera/depth"].depth == 5
+    assert {q.reliability for q in qos.values()} == {ReliabilityPolicy.RELIABLE}
 
 
 def test_bag_play__bad_bag_or_topic_exits_2_naming_it(round_trip, tmp_path, capsys):
@@ -96,7 +103,7 @@ def test_bag_play__bad_bag_or_topic_exits_2_naming_it(round_trip, tmp_path, caps
     assert bag_player_node.main([str(tmp_path / "missing")]) == 2
     assert "not a readable ROS 2 bag" in capsys.readouterr().err
     assert bag_player_node.main([str(out / "original"), "--topics", "cell_state", "nope"]) == 2
-    assert "has no topic 'nope'; it holds ['camera/image', 'cell_state', 'joint_states']" in capsys.readouterr().err
+    assert "has no topic 'nope'; it holds ['camera/depth', 'camera/image', 'cell_state', 'joint_states']" in capsys.readouterr().err
 
 
 def probe_main(out: str) -> None:

@@ -3,9 +3,10 @@
     .venv/bin/python tools/bag_round_trip.py BAG OUT [--rate R]
 
 Checks a real recording end to end (``test/test_bag_play.py`` does it on a small bag): the recorder
-subscribes to every topic of BAG with its recorded kind (``tapnet_policy.nodes.bag.kind_of``), the
-player publishes BAG at ``R`` times the recorded pace, and the message counts per topic of BAG and of
-the new bag OUT are printed side by side. Runs itself inside a loopback-only network namespace.
+subscribes to every topic of BAG with its recorded kind (``tapnet_policy.nodes.bag.kind_of``; a
+best-effort camera topic reliably, as the cell's perception reads it), the player publishes BAG at
+``R`` times the recorded pace, and the message counts per topic of BAG and of the new bag OUT are
+printed side by side. Runs itself inside a loopback-only network namespace.
 
 It lives in ``tools/`` because it is a check of recordings, not part of the packing cell.
 """
@@ -37,7 +38,10 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     enter()
     with Reader(args.bag) as reader:
-        topics = [f"{c.topic}|{c.msgtype}|{kind_of(c.ext.offered_qos_profiles[0])}" for c in reader.connections]
+        # The player offers every topic reliable; the recorder reads a best-effort recording reliably too.
+        kinds = {c.topic: kind_of(c.ext.offered_qos_profiles[0]) for c in reader.connections}
+        topics = [f"{c.topic}|{c.msgtype}|{'reliable' if kinds[c.topic] == 'sensor' else kinds[c.topic]}"
+                  for c in reader.connections]
     env = ros_env()
     recorder = subprocess.Popen([sys.executable, "-m", "tapnet_policy.nodes.recorder_node", "--ros-args",
                                  "-p", f"path:={args.out}", "-p", f"topics:=[{','.join(topics)}]"], env=env)

@@ -1,10 +1,13 @@
 """``tapnet-bag-play BAG``: publish a recorded ROS 2 bag again, our stand-in for ``ros2 bag play``.
 
 The Jazzy wheels have no ros2cli or rosbag2, so a recorded cell run could be read (``rosbags``) but
-not put back on the wire. This node does that: one publisher per recorded topic with the QoS the
-topic was recorded with (a latched topic stays transient local, so a node started late still gets its
-last message), the serialized CDR bytes as they were recorded (no decode, so any type installed here
-plays), at the recorded pace scaled by ``--rate``. Feeding a recorded run to a node under test (the
+not put back on the wire. This node does that: one publisher per recorded topic with the history
+and durability the topic was recorded with (a latched topic stays transient local, so a node started
+late still gets its last message), the serialized CDR bytes as they were recorded (no decode, so any
+type installed here plays), at the recorded pace scaled by ``--rate``. Every topic is offered
+reliable: a reliable writer matches reliable and best-effort readers alike, while a best-effort one
+matches no reliable reader, and the cell's perception nodes read their cameras reliably
+(``config/cell.yaml``) although the recorder took them best effort. Feeding a recorded run to a node under test (the
 policy service, perception on recorded camera frames, Foxglove or RViz) is what it is for.
 
 ``--wait-for-subscribers S`` holds the start until every played topic has a subscriber (at most ``S``
@@ -20,7 +23,7 @@ import time
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rosbags.interfaces import QosDurability, QosReliability
+from rosbags.interfaces import QosDurability
 from rosbags.rosbag2 import Reader, ReaderError
 
 from .recorder_node import message_class
@@ -48,18 +51,14 @@ def _parse_args(argv):
     return args, ros_args
 
 
-def recorded_qos(connection):
-    """The rclpy QoS a topic was recorded with (its first offered profile; reliable, volatile, depth 10
-    when the bag names none)."""
+def playback_qos(connection):
+    """The rclpy QoS a recorded topic is played with: the depth and durability of its first offered
+    profile (volatile, depth 10 when the bag names none), always reliable (see the module docstring)."""
     profiles = connection.ext.offered_qos_profiles
-    if not profiles:
-        return QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST)
-    q = profiles[0]
-    return QoSProfile(depth=max(1, q.depth), history=HistoryPolicy.KEEP_LAST,
-                      reliability=(ReliabilityPolicy.BEST_EFFORT if q.reliability == QosReliability.BEST_EFFORT
-                                   else ReliabilityPolicy.RELIABLE),
-                      durability=(DurabilityPolicy.TRANSIENT_LOCAL if q.durability == QosDurability.TRANSIENT_LOCAL
-                                  else DurabilityPolicy.VOLATILE))
+    depth, latched = (max(1, profiles[0].depth), profiles[0].durability == QosDurability.TRANSIENT_LOCAL) \
+        if profiles else (10, False)
+    return QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
 
 
 def _open(path: str, topics):
@@ -86,7 +85,7 @@ def _open(path: str, topics):
 
 def play(node, reader, connections, rate: float, wait_s: float) -> int:
     """Publish ``connections``' messages at the recorded pace / ``rate``; returns how many."""
-    publishers = {c.id: node.create_publisher(message_class(c.msgtype), c.topic, recorded_qos(c))
+    publishers = {c.id: node.create_publisher(message_class(c.msgtype), c.topic, playback_qos(c))
                   for c in connections}
     deadline = time.monotonic() + wait_s
     while wait_s > 0 and time.monotonic() < deadline:
