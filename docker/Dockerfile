@@ -3,13 +3,17 @@
 #   docker build -f docker/Dockerfile -t tapnet-cell .
 FROM ros:jazzy
 RUN apt-get update && DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends \
-      python3-pip python3-venv iproute2 util-linux libusb-1.0-0 libgl1 libegl1 \
+      python3-pip python3-venv iproute2 util-linux libusb-1.0-0 libgl1 libegl1 build-essential cmake git \
       ros-jazzy-sensor-msgs ros-jazzy-visualization-msgs ros-jazzy-trajectory-msgs ros-jazzy-std-srvs \
     && rm -rf /var/lib/apt/lists/*
 WORKDIR /ws
 COPY requirements.txt /ws/requirements.txt
 # The Python deps of the algorithm packages (torch CPU, numba, pybullet, open3d, ruckig, rosbags, ...).
-RUN pip3 install --break-system-packages --no-cache-dir -r requirements.txt
+# torch first from the CPU index: PyPI's Linux torch==2.13.0 is the CUDA build (GBs, and triton).
+# On Python 3.12 pybullet 3.2.7 and ur-analytic-ik have no wheel and build from source (hence the
+# compilers above; ur-analytic-ik's CMake fetches Eigen with git).
+RUN pip3 install --break-system-packages --no-cache-dir --index-url https://download.pytorch.org/whl/cpu torch==2.13.0 \
+    && pip3 install --break-system-packages --no-cache-dir -r requirements.txt
 COPY msg /ws/src/tapnet_interfaces
 COPY src /ws/src/tapnet
 COPY config /ws/config

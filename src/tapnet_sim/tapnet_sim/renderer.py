@@ -3,7 +3,7 @@
 The EGL plugin renders a 640x480 frame in about 40 ms on Mesa llvmpipe; TinyRenderer, the CPU fallback that
 is always there, in 110-150 ms. The choice is made once a client and reported so that timings can be read.
 """
-import pkgutil
+import importlib.util
 from dataclasses import dataclass
 
 import pybullet as p
@@ -22,7 +22,7 @@ class Renderer:
 def load_renderer(client: int, prefer_egl: bool = True) -> Renderer:
     """Load the EGL plugin into `client` where it loads headless, else fall back to TinyRenderer."""
     if prefer_egl:
-        egl = pkgutil.get_loader("eglRenderer")
-        if egl is not None and p.loadPlugin(egl.get_filename(), "_eglRendererPlugin", physicsClientId=client) >= 0:
+        egl = importlib.util.find_spec("eglRenderer")  # pkgutil.get_loader goes in Python 3.14
+        if egl is not None and p.loadPlugin(egl.origin, "_eglRendererPlugin", physicsClientId=client) >= 0:
             return Renderer("egl", p.ER_BULLET_HARDWARE_OPENGL)
     return Renderer("tiny", p.ER_TINY_RENDERER)
