@@ -61,6 +61,7 @@ class RecorderNode(Node):
             self.bag.add_topic(topic, msgtype, kind)
             self.create_subscription(message_class(msgtype), topic, lambda data, t=topic: self.on_message(t, data),
                                      QOS[kind], raw=True)
+        self.last_message = time.monotonic()
         self.get_logger().info(f"recording {len(topics)} topics to {path}")
 
     def on_message(self, topic: str, data: bytes):
