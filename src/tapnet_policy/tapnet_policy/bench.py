@@ -63,7 +63,8 @@ def run_benchmark(instances, policy, config: EnvConfig, render_dir=None, progres
             pair = policy.select(env)
             env.step(*pair)
             decision_ms.append(1e3 * (time.perf_counter() - t0))
-            corners[obs.corner_used(*pair)] += 1
+            if config.packing_corners > 1:
+                corners[obs.corner_used(*pair)] += 1
         m = env.metrics()
         rows.append({"id": inst.id, "C": m.C, "N_t": m.N_t, "delta_N_t": m.delta_N_t,
                      "packed": m.packed, "boxes": m.total})
