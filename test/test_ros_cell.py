@@ -268,6 +268,14 @@ def test_ros_cell__rgbd_episode_remeasures_held_boxes_and_packs_what_it_planned(
         assert len(counts) == 1 and counts.pop() > 0, frames
 
 
+def test_tapnet_cell__refuses_a_missing_parameter_file_before_starting_anything(tmp_path, capsys):
+    from tapnet_policy.nodes import launch_cell
+    missing = tmp_path / "nope.yaml"
+    assert launch_cell.run(launch_cell.parse_args(["--out", str(tmp_path), "--params", str(missing)])) == 2
+    assert f"--params {missing}: no such parameter file" in capsys.readouterr().err
+    assert not (tmp_path / "logs").exists()
+
+
 def test_tapnet_cell__refuses_an_unknown_policy_before_starting_anything(tmp_path, capsys):
     from tapnet_policy.nodes import launch_cell
     assert launch_cell.run(launch_cell.parse_args(["--out", str(tmp_path), "--policy", "tapnet+++"])) == 2

@@ -114,6 +114,7 @@ class Graph:
 
     def __init__(self, args, out: Path):
         self.args, self.out = args, out
+        self.recorded = TOPICS + (image_topics(args.params) if args.bag_images else [])
         (out / "logs").mkdir(parents=True, exist_ok=True)
         self.procs: dict[str, subprocess.Popen] = {}
         self.restarts = {name: 0 for name in NODES}
@@ -128,8 +129,7 @@ class Graph:
         return {"source_perception": {"mode": a.perception}, "motion_executor": {"mode": a.motion},
                 "policy": {"policy": a.policy, "seed": a.seed, "target": a.target, "source_kind": a.generator},
                 "recorder": {"path": str(self.out / "bag"),
-                             "topics": json.dumps(TOPICS + (image_topics(a.params) if a.bag_images else []))}
-                }.get(name, {})
+                             "topics": json.dumps(self.recorded)}}.get(name, {})
 
     def start(self, name: str) -> None:
         log = open(self.out / "logs" / f"{name}.log", "a")
@@ -196,6 +196,9 @@ def run(args) -> int:
     if (out / "bag").exists():  # the recorder never overwrites a bag; say so before starting anything
         print(f"tapnet-cell: error: {out / 'bag'} exists from an earlier run; move it away or choose "
               f"another --out", file=sys.stderr)
+        return 2
+    if not Path(args.params).is_file():  # every node reads it, and the recorder's camera QoS comes from it
+        print(f"tapnet-cell: error: --params {args.params}: no such parameter file", file=sys.stderr)
         return 2
     try:  # a bad spec or model file would only make the policy node crash and be restarted forever
         make_policy(args.policy, args.seed, Target(args.target), args.generator)
