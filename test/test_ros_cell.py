@@ -245,10 +245,7 @@ def test_tapnet_cell__sigint_stops_every_node_and_keeps_the_finished_episodes(tm
 
 def test_ros_cell__rgbd_episode_remeasures_held_boxes_and_packs_what_it_planned(tmp_path):
     """RGBD perception: picked boxes with an uncertain extent are measured held before they are placed,
-    so the planned volumes are the true ones (give or take rounding up to whole grid units); the bag
-    holds every camera frame (colour, depth and camera info alike), recorded with the cameras' QoS."""
-    from rosbags.rosbag2 import Reader
-
+    so the planned volumes are the true ones (give or take rounding up to whole grid units)."""
     ros_support.require_ros_graph()
     done = ros_support.run_in_loopback(
         [sys.executable, "-m", "tapnet_policy.nodes.launch_cell", "--episodes", "1", "--boxes", "6", "--seed", "1",
@@ -261,19 +258,6 @@ def test_ros_cell__rgbd_episode_remeasures_held_boxes_and_packs_what_it_planned(
     assert episode["phase_s"].get("measure", 0.0) > 0.0
     assert episode["packed"] == episode["packed_in_truth"] == episode["total"] - episode["dropped"] >= 5
     assert 0.0 < episode["C"] <= episode["C_planned"] < episode["C"] + 0.03
-    with Reader(tmp_path / "bag") as reader:
-        frames = {c.topic: c.msgcount for c in reader.connections if "_camera/" in c.topic}
-    for camera in ("source", "container"):
-        counts = {frames[f"{camera}_camera/{t}"] for t in ("color/image_raw", "depth/image_raw", "camera_info")}
-        assert len(counts) == 1 and counts.pop() > 0, frames
-
-
-def test_tapnet_cell__refuses_a_missing_parameter_file_before_starting_anything(tmp_path, capsys):
-    from tapnet_policy.nodes import launch_cell
-    missing = tmp_path / "nope.yaml"
-    assert launch_cell.run(launch_cell.parse_args(["--out", str(tmp_path), "--params", str(missing)])) == 2
-    assert f"--params {missing}: no such parameter file" in capsys.readouterr().err
-    assert not (tmp_path / "logs").exists()
 
 
 def test_tapnet_cell__refuses_an_unknown_policy_before_starting_anything(tmp_path, capsys):

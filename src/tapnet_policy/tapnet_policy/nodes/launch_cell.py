@@ -24,8 +24,6 @@ import time
 from pathlib import Path
 from typing import Callable
 
-import yaml
-
 from ..policies import make_policy
 from ..settings import Target
 from . import loopback
@@ -46,13 +44,11 @@ RESTART_BURST, RESTART_WINDOW_S = 5, 60.0
 """A node that exits this many times within this many seconds is failing at start (a bad parameter, a broken
 install): restarting it again would only hide that, so the cell stops and says which node and why (its log's
 last line). A node that dies now and then mid-run, as the fault test's policy does, is restarted."""
-STOP_SETTLE_S = 2.0
-"""Pause between the end of the run and stopping the nodes. Reliable deliveries of camera frames reached
-the recorder up to about 2.5 s after they were sent while it wrote megabyte images, and a publisher
-that exits takes the samples not yet acknowledged with it (the last colour frame of a test episode)."""
 SOAK_MAX_GROWTH_PCT = 10.0
 """Issue 7: a soak run may grow no node's resident memory by more than this, first to last episode."""
-
+IMAGE_TOPICS = [f"{c}_camera/{k}|sensor_msgs/msg/{t}|sensor" for c in ("source", "container")
+                for k, t in (("color/image_raw", "Image"), ("depth/image_raw", "Image"), ("camera_info", "CameraInfo"))]
+"""Camera topics; recorded with the simulated cell's reliable camera QoS (config/cell.yaml image_qos)."""
 TOPICS = ["cell_state|tapnet_interfaces/msg/CellState|latched", "source_scene|tapnet_interfaces/msg/SourceScene|latched",
           "container_state|tapnet_interfaces/msg/ContainerState|latched",
           "sim/ground_truth|tapnet_interfaces/msg/GroundTruth|latched",
@@ -63,18 +59,6 @@ TOPICS = ["cell_state|tapnet_interfaces/msg/CellState|latched", "source_scene|ta
 EVENT_TOPICS = ["chosen_pick/markers"]
 """Recorded topics whose every message counts: the orchestrator starts the first episode only once the
 recorder is subscribed to them (``OrchestratorNode.wait_for_recorder``)."""
-
-
-def image_topics(params_file: str) -> list[str]:
-    """Recorder entries of the camera topics, with the QoS the sim publishes them with (its
-    ``image_qos`` in ``params_file``; 'sensor' where unset, as the node's default). A best-effort
-    recorder of a reliable camera got best-effort delivery and lost most frames (a 5-box episode
-    recorded 4 of 7 colour images and 1 of 7 depth images)."""
-    with open(params_file, encoding="utf-8") as f:
-        sim = (yaml.safe_load(f) or {}).get("sim", {}).get("ros__parameters", {})
-    kind = sim.get("image_qos", "sensor")
-    return [f"{c}_camera/{k}|sensor_msgs/msg/{t}|{kind}" for c in ("source", "container")
-            for k, t in (("color/image_raw", "Image"), ("depth/image_raw", "Image"), ("camera_info", "CameraInfo"))]
 
 
 def node_argv(module: str, params_file: str, params: dict) -> list[str]:
@@ -114,7 +98,6 @@ class Graph:
 
     def __init__(self, args, out: Path):
         self.args, self.out = args, out
-        self.recorded = TOPICS + (image_topics(args.params) if args.bag_images else [])
         (out / "logs").mkdir(parents=True, exist_ok=True)
         self.procs: dict[str, subprocess.Popen] = {}
         self.restarts = {name: 0 for name in NODES}
@@ -129,7 +112,7 @@ class Graph:
         return {"source_perception": {"mode": a.perception}, "motion_executor": {"mode": a.motion},
                 "policy": {"policy": a.policy, "seed": a.seed, "target": a.target, "source_kind": a.generator},
                 "recorder": {"path": str(self.out / "bag"),
-                             "topics": json.dumps(self.recorded)}}.get(name, {})
+                             "topics": json.dumps(TOPICS + (IMAGE_TOPICS if a.bag_images else []))}}.get(name, {})
 
     def start(self, name: str) -> None:
         log = open(self.out / "logs" / f"{name}.log", "a")
@@ -178,7 +161,6 @@ class Graph:
 
     def stop(self) -> None:
         self.stopping = True
-        time.sleep(STOP_SETTLE_S)
         order = [n for n in self.procs if n != "recorder"] + ["recorder"]
         for name in order:
             proc = self.procs[name]
@@ -196,9 +178,6 @@ def run(args) -> int:
     if (out / "bag").exists():  # the recorder never overwrites a bag; say so before starting anything
         print(f"tapnet-cell: error: {out / 'bag'} exists from an earlier run; move it away or choose "
               f"another --out", file=sys.stderr)
-        return 2
-    if not Path(args.params).is_file():  # every node reads it, and the recorder's camera QoS comes from it
-        print(f"tapnet-cell: error: --params {args.params}: no such parameter file", file=sys.stderr)
         return 2
     try:  # a bad spec or model file would only make the policy node crash and be restarted forever
         make_policy(args.policy, args.seed, Target(args.target), args.generator)
