@@ -10,7 +10,7 @@ INTERFACES := $(wildcard msg/CMakeLists.txt msg/package.xml msg/*/*.msg msg/*/*.
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export PYTHONHASHSEED := 0
 
-.PHONY: setup test demo demo-truth bench-demo cell-bench soak speed-bench clean
+.PHONY: setup test demo demo-arm demo-truth bench-demo cell-bench soak speed-bench clean
 
 setup: $(STAMP)
 
@@ -34,6 +34,11 @@ demo: setup
 	rm -rf out/demo
 	$(VENV)/bin/tapnet-cell --episodes 1 --seed 0 --boxes 20 --target multi-last --policy tapnet++ \
 	  --perception rgbd --motion teleport --out out/demo
+
+demo-arm: setup
+	rm -rf out/demo-arm
+	$(VENV)/bin/tapnet-cell --episodes 1 --seed 0 --boxes 20 --target multi-last --policy tapnet++ \
+	  --perception rgbd --motion plan --out out/demo-arm
 
 demo-truth: setup
 	rm -rf out/demo-truth

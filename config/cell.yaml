@@ -31,6 +31,8 @@ policy:
     target: multi-last       # single, multi-all, multi-last
     source_kind: rand        # picks the shipped tapnet++ model together with target
     metres_per_unit: 0.004
+    placement_clearance_m: 0.004    # boxes planned this much larger: room to lower one into its slot (the
+                                    # motion planner's size margin; tapnet-cell --motion teleport sets 0)
     container_size_units: [100, 100, 100]
     container_min_corner: [-0.2, 0.32, 0.76]
     source_min_xy: [-0.35, -0.74]   # source tray, inner rectangle (world x, y)

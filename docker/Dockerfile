@@ -19,7 +19,8 @@ COPY src /ws/src/tapnet
 COPY config /ws/config
 COPY models /ws/models
 RUN . /opt/ros/jazzy/setup.sh && colcon build --symlink-install --base-paths src
-ENV ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST RMW_IMPLEMENTATION=rmw_fastrtps_cpp TAPNET_MODELS_DIR=/ws/models
+ENV ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST RMW_IMPLEMENTATION=rmw_fastrtps_cpp TAPNET_MODELS_DIR=/ws/models \
+    FASTRTPS_DEFAULT_PROFILES_FILE=/ws/config/fastdds.xml
 COPY docker/entrypoint.sh /entrypoint.sh
 ENTRYPOINT ["/entrypoint.sh"]
 CMD ["python3", "-m", "tapnet_policy.nodes.launch_cell", "--episodes", "1", "--out", "/out", "--params", "/ws/config/cell.yaml"]

@@ -1,5 +1,5 @@
-"""The policy node's decision helpers for a re-measured box: which states it may take, and its blocked faces
-carried into its measured frame."""
+"""The policy node's decision helpers: perceived sizes in grid units with the arm's clearance; for a re-measured
+box, which states it may take, and its blocked faces carried into its measured frame."""
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -7,14 +7,43 @@ from tapnet_perception.precedence import Precedence
 from tapnet_policy import decision
 
 
+def test_sizes_in_units__round_up_past_perception_noise_and_add_the_clearance():
+    sizes = np.array([[0.204, 0.2042, 0.2046]])  # 51 units, within the tolerance of it, past it
+    assert decision.sizes_in_units(sizes, 0.004).tolist() == [[51, 51, 52]]
+    # 4 mm of room: one unit more each (a box of exactly 51 units gets a slot of 52)
+    assert decision.sizes_in_units(sizes, 0.004, clearance_m=0.004).tolist() == [[52, 52, 53]]
+    assert decision.sizes_in_units(np.array([[0.001, 0.0, 0.5]]), 0.004).tolist() == [[1, 1, 125]]
+
+
 def test_state_filter__held_box_keeps_its_grasp_unless_a_regrasp_is_allowed():
     faces = np.zeros((2, 3, 2), bool)
     faces[0, 0, 1] = True   # box 0: only its +X face is free
     faces[1, :, 1] = True
-    held = decision.state_filter(faces, np.zeros(2, bool), held=0).reshape(2, 6)
+    held = decision.state_filter(faces, np.zeros((2, 3), bool), held=0).reshape(2, 6)
     assert held[0].tolist() == [False, False, False, False, True, True] and not held[1].any()
-    regrasp = decision.state_filter(faces, np.zeros(2, bool), held=0, any_grasp=True).reshape(2, 6)
+    regrasp = decision.state_filter(faces, np.zeros((2, 3), bool), held=0, any_grasp=True).reshape(2, 6)
     assert regrasp[0].tolist() == [True, True, False, False, False, False] and not regrasp[1].any()
+
+
+def test_state_filter__an_excluded_grasp_axis_removes_its_two_states_only():
+    faces = np.ones((2, 3, 2), bool)
+    excluded = np.zeros((2, 3), bool)
+    excluded[0, 2] = True  # box 0 may not be taken by its Z faces (a plan of that grasp failed)
+    excluded[1] = True     # box 1 not at all
+    ok = decision.state_filter(faces, excluded, held=None).reshape(2, 6)
+    assert ok[0].tolist() == [True, True, True, True, False, False] and not ok[1].any()
+    faces[0, 0] = False    # and +-X blocked: only Y is left for a regrasp
+    regrasp = decision.state_filter(faces, excluded, held=0, any_grasp=True).reshape(2, 6)
+    assert regrasp[0].tolist() == [False, False, True, True, False, False]
+
+
+def test_matching_axes__each_axis_to_its_parallel_one_in_the_other_fit():
+    perceived, measured = np.eye(4), np.eye(4)
+    measured[:3, :3] = Rotation.from_euler("y", -90, degrees=True).as_matrix()  # X along +Z, Z along -X
+    assert decision.matching_axes(measured, perceived).tolist() == [2, 1, 0]
+    turned = np.eye(4)
+    turned[:3, :3] = Rotation.from_euler("z", 90, degrees=True).as_matrix()  # X along +Y, Y along -X
+    assert decision.matching_axes(turned, perceived).tolist() == [1, 0, 2]
 
 
 def test_in_measured_frame__blocked_faces_follow_the_permuted_and_flipped_axes():

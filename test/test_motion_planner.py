@@ -367,3 +367,12 @@ def test_touching__within_a_distance(planner):
     others = [Obstacle(f"{gap}", translation(0.1 + gap, 0.0, 0.0), np.full(3, 0.1)) for gap in (-0.001, 0.001, 0.003)]
     assert planner.checker.touching(a, others) == frozenset({"-0.001"})
     assert planner.checker.touching(a, others, within_m=0.002) == frozenset({"-0.001", "0.001"})
+
+
+def test_plan_pick_place__box_lowered_into_a_corner_slot_with_only_the_size_margin_to_spare(planner, q_home):
+    # the slot is the box plus the planner's size margin, against walls -x and -y: the held box, inflated by
+    # that margin, touches both walls all the way down, and slides down them checked at its detected size
+    plan = planner.plan_pick_place([TARGET], 0, 4, 1, np.zeros(3), SLOT_EXTENT, q_home)
+    assert isinstance(plan, PickPlacePlan), plan
+    container_p_box = plan.world_T_box_placed[:3, 3] - planner.layout.world_T_container[:3, 3]
+    np.testing.assert_allclose(container_p_box[:2], SLOT_EXTENT[:2] / 2, atol=1e-12)

@@ -1,6 +1,7 @@
 """The real node graph end to end (``tapnet-cell``) in a loopback-only namespace: an episode in truth
 perception and teleport motion with the policy node killed mid-episode and restarted, read back from its
-bag; a short soak; GetNextPick refusing a malformed request; the recorder surviving SIGINT.
+bag; a short soak; an episode of RGBD perception and planned motion with every camera frame in its bag;
+GetNextPick refusing a malformed request; the recorder surviving SIGINT.
 """
 from __future__ import annotations
 
@@ -60,7 +61,7 @@ def test_ros_cell__bag_reads_back_with_types_counts_and_contents(cell_run):
         assert types["cell_state"] == "tapnet_interfaces/msg/CellState"
         assert types["source_camera/depth/image_raw"] == "sensor_msgs/msg/Image"
         # one chosen pick per packed box at least (a box that tumbled out while dropping is never picked)
-        assert counts["source_scene"] >= BOXES and counts["chosen_pick/markers"] >= sum(packed)
+        assert counts["source_scene"] >= BOXES and counts["chosen_pick/markers"] >= sum(packed), (counts, packed)
         store = get_typestore(Stores.ROS2_JAZZY)
         for c in reader.connections:
             store.register(get_types_from_msg(c.msgdef.data, c.msgtype))
@@ -75,6 +76,38 @@ def test_ros_cell__bag_reads_back_with_types_counts_and_contents(cell_run):
 def test_ros_cell__png_per_episode(cell_run):
     out, summary = cell_run
     assert all(Path(e["png"]).stat().st_size > 1000 for e in summary["episodes"])
+
+
+@pytest.fixture(scope="module")
+def planned_run(tmp_path_factory):
+    """summary.json and bag counts of a 5-box episode of the whole product: RGBD perception, planned motion."""
+    ros_support.require_ros_graph()
+    from rosbags.rosbag2 import Reader
+
+    out = tmp_path_factory.mktemp("planned")
+    done = ros_support.run_in_loopback(
+        [sys.executable, "-m", "tapnet_policy.nodes.launch_cell", "--episodes", "1", "--boxes", "5", "--seed", "3",
+         "--perception", "rgbd", "--motion", "plan", "--policy", "tapnet++", "--out", str(out), "--timeout", "200"],
+        timeout_s=230, ROS_LOG_DIR=str(out / "ros_log"))
+    assert done.returncode == 0, f"{done.stdout[-3000:]}\n{done.stderr[-3000:]}"
+    with Reader(out / "bag") as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    return json.loads((out / "summary.json").read_text())["episodes"][0], counts
+
+
+def test_ros_cell__planned_motion_packs_the_boxes_into_slots_beside_the_walls(planned_run):
+    episode, _ = planned_run
+    # the arm lowers each box into its slot (the first one into the corner of two walls) and lets go
+    assert episode["status"] == "done" and episode["packed"] == episode["total"] - episode["dropped"] >= 4
+    assert episode["packed_in_truth"] == episode["packed"] and 0.0 < episode["C"] <= 1.0
+
+
+def test_ros_cell__bag_keeps_every_camera_frame(planned_run):
+    episode, counts = planned_run
+    frames = [counts[f"{camera}_camera/{kind}"] for camera in ("source", "container")
+              for kind in ("color/image_raw", "depth/image_raw", "camera_info")]
+    # one capture after each placement at least; each capture's six messages all recorded
+    assert len(set(frames)) == 1 and frames[0] >= episode["packed"] + 1
 
 
 @pytest.fixture(scope="module")
@@ -97,7 +130,15 @@ def test_ros_cell__a_held_box_is_planned_with_its_measured_size_and_pose(probe):
     assert held["pick_z"] == pytest.approx(0.83)  # the grasped face: the measured centre + 3 cm
 
 
-@pytest.mark.parametrize("case, status", [("stale", 2), ("unknown_box", 3), ("bad_size", 3), ("bad_pose", 3)])
+def test_ros_cell__excluded_grasps_are_not_planned(probe):
+    _, seen = probe
+    side = seen["no_top_grasps"]
+    assert side["status"] == 0 and side["box_id"] in (0, 1) and side["grasp_axis"] in (0, 1)
+    assert seen["all_excluded"]["status"] == 1 and "3 excluded" in seen["all_excluded"]["message"]
+
+
+@pytest.mark.parametrize("case, status", [("stale", 2), ("unknown_box", 3), ("bad_size", 3), ("bad_pose", 3),
+                                          ("unpaired_grasps", 3)])
 def test_ros_cell__malformed_or_stale_requests_get_an_error_status(probe, case, status):
     _, seen = probe
     assert seen[case]["status"] == status and seen[case]["message"]
@@ -146,9 +187,14 @@ def probe_main(out: str) -> None:
             rclpy.spin_until_future_complete(node, future, timeout_sec=20)
             r = future.result()
             return {"status": r.status, "message": r.message, "box_id": r.plan.box_id,
-                    "slot_corner": [int(v) for v in r.plan.slot_corner]}
+                    "slot_corner": [int(v) for v in r.plan.slot_corner], "grasp_axis": r.plan.grasp_axis}
 
-        seen = {"ok": ask(), "stale": ask(sequence=7), "unknown_box": ask(only_box_id=42)}
+        seen = {"ok": ask(), "stale": ask(sequence=7), "unknown_box": ask(only_box_id=42),
+                "unpaired_grasps": ask(exclude_grasp_box_ids=[0, 1], exclude_grasp_axes=[2]),
+                # no box by its top: the cup takes one by a side face; box 2 not at all
+                "no_top_grasps": ask(exclude_box_ids=[2], exclude_grasp_box_ids=[0, 1], exclude_grasp_axes=[2, 2]),
+                "all_excluded": ask(exclude_grasp_box_ids=[0, 0, 0, 1, 1, 1, 2, 2, 2],
+                                    exclude_grasp_axes=[0, 1, 2] * 3)}
         bad = GetNextPick.Request(scene_sequence=1, only_box_id=1)
         future = client.call_async(bad)
         rclpy.spin_until_future_complete(node, future, timeout_sec=20)

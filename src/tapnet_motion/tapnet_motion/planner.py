@@ -28,8 +28,10 @@ wider gap where something else is near); only a box wedged so that it cannot mov
 up along what it touches where it lies, never more than ``slide_depth_m`` into it. A box that cannot
 rise because another lies over it, leans over its top or lies on its tilted side is a movement block:
 the pick is infeasible and the caller asks for another. An arm that starts within the size margin of
-a box leaves it checked at detected sizes. While it goes down the last
-``approach_distance_m`` into the slot its contacts with what it touches there do not count. The tool is
+a box leaves it checked at detected sizes. While it is lowered towards the slot, what it will touch
+there (walls, neighbours) counts between detected sizes, never more than ``slide_depth_m`` deep: a slot
+with only the size margin to spare (the policy's clearance) has the margins touching all the way down.
+While it goes down the last ``approach_distance_m`` into the slot those contacts do not count. The tool is
 a cylinder to its tip; at the grasp and the release the tip meets the grasped face where it was detected, half the size
 margin below the TCP, so nothing else may touch it. Straight TCP lines near contact are joint lines
 split where they stray from the line (``linear.py``); the others are one joint line, split only where
@@ -336,7 +338,8 @@ class MotionPlanner:
                                                      ("descend", world_T_pick, False, True)])
                    or self._lift(chain, scene, grasp, world_T_pick_top, picked_from, over)
                    or self._free_move(chain, "transfer", chain[-1].q_end, c.q_place_top, scene, True, grasp)
-                   or self._add_lines(chain, scene, [("lower", _raised(world_T_place, approach), True, False)], grasp)
+                   or self._add_lines(chain, scene, [("lower", _raised(world_T_place, approach), True, False)], grasp,
+                                      graze=placed_on, slide=placed_on)
                    or self._add_lines(chain, scene, [("place", world_T_place, True, True)], grasp, ignored=placed_on)
                    or self._add_lines(chain, scene, [("retreat", world_T_place_top, False, False)], placed=placed))
         if failure is not None:

@@ -52,13 +52,15 @@ SIZE_TOLERANCE_M = 0.0005
 """Perceived extents this close above a whole unit still round down (perception's own noise)."""
 
 
-def sizes_in_units(sizes_m: np.ndarray, metres_per_unit: float) -> np.ndarray:
-    """Perceived extents (n, 3) m to whole grid units (n, 3) int64, rounded up, at least one unit.
+def sizes_in_units(sizes_m: np.ndarray, metres_per_unit: float, clearance_m: float = 0.0) -> np.ndarray:
+    """Perceived extents (n, 3) m, each ``clearance_m`` larger, to whole grid units (n, 3) int64, rounded
+    up, at least one unit.
 
     Rounding up keeps a box inside the space the packing core gives it: a box planned a unit too small
-    would press against its neighbours in the container.
+    would press against its neighbours in the container. The clearance is room to put it there: an arm
+    lowering a box into a slot of exactly its size would scrape the walls and neighbours on the way.
     """
-    units = np.ceil((np.asarray(sizes_m, float) - SIZE_TOLERANCE_M) / metres_per_unit)
+    units = np.ceil((np.asarray(sizes_m, float) + clearance_m - SIZE_TOLERANCE_M) / metres_per_unit)
     return np.maximum(units, 1).astype(np.int64).reshape(-1, 3)
 
 
@@ -102,17 +104,27 @@ def graspable_faces(prec: Precedence, world_T_boxes: np.ndarray, sizes_m: np.nda
 
 
 def state_filter(faces: np.ndarray, excluded: np.ndarray, held: int | None, any_grasp: bool = False) -> np.ndarray:
-    """``(6 n,)`` bool states a decision may use: a graspable face on the vertical axis, box not excluded;
-    with ``held`` only that box's: its ``HELD_STATES`` (it stays on the cup), or with ``any_grasp`` every
-    state with a graspable face (it is put back and picked again)."""
+    """``(6 n,)`` bool states a decision may use: a graspable face on the vertical axis, that grasp axis not
+    ``excluded`` (``(n, 3)`` bool: box i may not be taken along local axis a); with ``held`` only that box's:
+    its ``HELD_STATES`` (it stays on the cup) unless that grasp is excluded, or with ``any_grasp`` every
+    state with a graspable face and an axis not excluded (it is put back and picked again)."""
     n = len(faces)
     axis = np.arange(N_STATES) // 2
-    ok = faces[:, axis].any(axis=-1) & ~np.asarray(excluded, bool)[:, None]  # (n, 6)
+    allowed = ~np.asarray(excluded, bool)[:, axis]  # (n, 6)
+    ok = faces[:, axis].any(axis=-1) & allowed
     if held is not None:
-        keep = faces[held, axis].any(axis=-1) if any_grasp else np.isin(np.arange(N_STATES), HELD_STATES)
+        keep = ok[held].copy() if any_grasp else np.isin(np.arange(N_STATES), HELD_STATES) & allowed[held]
         ok[:] = False
         ok[held] = keep
     return ok.reshape(n * N_STATES)
+
+
+def matching_axes(world_T_a: np.ndarray, world_T_b: np.ndarray) -> np.ndarray:
+    """``(3,)`` int: for each local axis of frame ``a``, the local axis of frame ``b`` most nearly parallel to
+    it. Two fits of one box (perceived, re-measured held) order and sign their axes independently; an
+    exclusion or a grasp named in one frame is carried into the other by this."""
+    dots = np.abs(np.asarray(world_T_a)[:3, :3].T @ np.asarray(world_T_b)[:3, :3])
+    return dots.argmax(axis=1)
 
 
 def restore(env: TapEnv, sizes_units: np.ndarray, prec: Precedence, placements: list[list[Placement]],
@@ -197,11 +209,9 @@ def in_measured_frame(prec: Precedence, index: int, world_T_perceived: np.ndarra
     are those of the perceived box permuted and maybe flipped; its access edges (``ab[index]``, by local
     axis and side) must follow, or a regrasp would take a face that perception found blocked.
     """
-    perceived, measured = np.asarray(world_T_perceived)[:3, :3], np.asarray(world_T_measured)[:3, :3]
-    alignment = perceived.T @ measured  # (perceived axis, measured axis) cosines
+    alignment = np.asarray(world_T_perceived)[:3, :3].T @ np.asarray(world_T_measured)[:3, :3]  # cosines
     ab = prec.ab.copy()
-    for axis in range(3):
-        source = int(np.argmax(np.abs(alignment[:, axis])))
+    for axis, source in enumerate(matching_axes(world_T_measured, world_T_perceived)):
         flipped = alignment[source, axis] < 0
         ab[index, axis] = prec.ab[index, source, ::-1] if flipped else prec.ab[index, source]
     return Precedence(mb=prec.mb.copy(), ab=ab)

@@ -30,6 +30,11 @@ def pose_to_matrix(pose: Pose) -> np.ndarray:
     return T
 
 
+def vector(v) -> np.ndarray:
+    """geometry_msgs/Vector3 to (3,)."""
+    return np.array([v.x, v.y, v.z], dtype=float)
+
+
 def matrix_to_pose(T: np.ndarray) -> Pose:
     """(4, 4) rigid transform to geometry_msgs/Pose."""
     pose = Pose()

@@ -124,8 +124,11 @@ class ExecutorNode(Node):
         plan, scene, q = goal_handle.request.plan, self.scene, self.q
         if scene is None or q is None:
             return False, "plan: no source scene or joint state received yet", None
-        boxes = [SceneBox(b.id, convert.pose_to_matrix(b.pose), np.array([b.size.x, b.size.y, b.size.z]))
-                 for b in scene.boxes]
+        # The box to move as the plan has it (its side and state refer to that pose: a re-measured box's
+        # measured pose, whose axes need not be the perceived ones), its neighbours as perceived.
+        target = SceneBox(plan.box_id, convert.pose_to_matrix(plan.box_pose), convert.vector(plan.box_size))
+        boxes = [target] + [SceneBox(b.id, convert.pose_to_matrix(b.pose), convert.vector(b.size))
+                            for b in scene.boxes if b.id != plan.box_id]
         corner_m = np.asarray(plan.slot_corner, float) * self.metres_per_unit
         extent_m = np.asarray(plan.slot_extent, float) * self.metres_per_unit
         chain = self.planner.plan_pick_place(boxes, plan.box_id, plan.packing_state, plan.grasp_side, corner_m,

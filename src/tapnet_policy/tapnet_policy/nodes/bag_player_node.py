@@ -7,8 +7,9 @@ late still gets its last message), the serialized CDR bytes as they were recorde
 type installed here plays), at the recorded pace scaled by ``--rate``. Every topic is offered
 reliable: a reliable writer matches reliable and best-effort readers alike, while a best-effort one
 matches no reliable reader, and the cell's perception nodes read their cameras reliably
-(``config/cell.yaml``) although the recorder took them best effort. Feeding a recorded run to a node under test (the
-policy service, perception on recorded camera frames, Foxglove or RViz) is what it is for.
+(``config/cell.yaml``) while a bag recorded elsewhere may hold them best effort. Feeding a recorded run
+to a node under test (the policy service, perception on recorded camera frames, Foxglove or RViz) is
+what it is for.
 
 ``--wait-for-subscribers S`` holds the start until every played topic has a subscriber (at most ``S``
 seconds), so a recorder or a test started beside it misses nothing; ``--linger`` keeps the node up

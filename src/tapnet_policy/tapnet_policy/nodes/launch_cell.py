@@ -24,6 +24,8 @@ import time
 from pathlib import Path
 from typing import Callable
 
+import yaml
+
 from ..policies import make_policy
 from ..settings import Target
 from . import loopback
@@ -46,9 +48,6 @@ install): restarting it again would only hide that, so the cell stops and says w
 last line). A node that dies now and then mid-run, as the fault test's policy does, is restarted."""
 SOAK_MAX_GROWTH_PCT = 10.0
 """Issue 7: a soak run may grow no node's resident memory by more than this, first to last episode."""
-IMAGE_TOPICS = [f"{c}_camera/{k}|sensor_msgs/msg/{t}|sensor" for c in ("source", "container")
-                for k, t in (("color/image_raw", "Image"), ("depth/image_raw", "Image"), ("camera_info", "CameraInfo"))]
-"""Camera topics; recorded with the simulated cell's reliable camera QoS (config/cell.yaml image_qos)."""
 TOPICS = ["cell_state|tapnet_interfaces/msg/CellState|latched", "source_scene|tapnet_interfaces/msg/SourceScene|latched",
           "container_state|tapnet_interfaces/msg/ContainerState|latched",
           "sim/ground_truth|tapnet_interfaces/msg/GroundTruth|latched",
@@ -59,6 +58,21 @@ TOPICS = ["cell_state|tapnet_interfaces/msg/CellState|latched", "source_scene|ta
 EVENT_TOPICS = ["chosen_pick/markers"]
 """Recorded topics whose every message counts: the orchestrator starts the first episode only once the
 recorder is subscribed to them (``OrchestratorNode.wait_for_recorder``)."""
+
+
+def node_parameters(params_file: str, node: str) -> dict:
+    """The parameters ``params_file`` gives node ``node`` (empty where it gives none)."""
+    with open(params_file, encoding="utf-8") as f:
+        return ((yaml.safe_load(f) or {}).get(node) or {}).get("ros__parameters") or {}
+
+
+def image_topics(params_file: str) -> list[str]:
+    """Recorder entries of the camera topics, at the QoS the sim publishes them with (its ``image_qos`` in
+    ``params_file``, 'sensor' where unset as in the node). Taken best effort, reliable megabyte frames were
+    mostly lost (a 5-box episode's bag kept 4 of 7 colour and 1 of 7 depth images)."""
+    kind = "sensor" if node_parameters(params_file, "sim").get("image_qos", "sensor") == "sensor" else "reliable"
+    return [f"{c}_camera/{k}|sensor_msgs/msg/{t}|{kind}" for c in ("source", "container")
+            for k, t in (("color/image_raw", "Image"), ("depth/image_raw", "Image"), ("camera_info", "CameraInfo"))]
 
 
 def node_argv(module: str, params_file: str, params: dict) -> list[str]:
@@ -103,6 +117,7 @@ class Graph:
         self.restarts = {name: 0 for name in NODES}
         self.exits: dict[str, list[float]] = {name: [] for name in NODES}
         self.stopping = False
+        self.recorded = TOPICS + (image_topics(args.params) if args.bag_images else [])
 
     def argv(self, module: str, params: dict) -> list[str]:
         return node_argv(module, self.args.params, params)
@@ -110,9 +125,10 @@ class Graph:
     def node_params(self, name: str) -> dict:
         a = self.args
         return {"source_perception": {"mode": a.perception}, "motion_executor": {"mode": a.motion},
-                "policy": {"policy": a.policy, "seed": a.seed, "target": a.target, "source_kind": a.generator},
+                "policy": {"policy": a.policy, "seed": a.seed, "target": a.target, "source_kind": a.generator,
+                           **({"placement_clearance_m": 0.0} if a.motion == "teleport" else {})},
                 "recorder": {"path": str(self.out / "bag"),
-                             "topics": json.dumps(TOPICS + (IMAGE_TOPICS if a.bag_images else []))}}.get(name, {})
+                             "topics": json.dumps(self.recorded)}}.get(name, {})
 
     def start(self, name: str) -> None:
         log = open(self.out / "logs" / f"{name}.log", "a")
@@ -178,6 +194,9 @@ def run(args) -> int:
     if (out / "bag").exists():  # the recorder never overwrites a bag; say so before starting anything
         print(f"tapnet-cell: error: {out / 'bag'} exists from an earlier run; move it away or choose "
               f"another --out", file=sys.stderr)
+        return 2
+    if not Path(args.params).is_file():  # every node would fail at start, and the recorder's topics need it
+        print(f"tapnet-cell: error: --params {args.params}: no such file", file=sys.stderr)
         return 2
     try:  # a bad spec or model file would only make the policy node crash and be restarted forever
         make_policy(args.policy, args.seed, Target(args.target), args.generator)

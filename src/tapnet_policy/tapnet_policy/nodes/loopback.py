@@ -11,6 +11,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+FASTDDS_PROFILES = Path(__file__).resolve().parents[4] / "config" / "fastdds.xml"
+"""Fast DDS profile of every node started here (heartbeat timing)."""
 GUARD = "TAPNET_LOOPBACK_NETNS"
 """Set to "1" inside the namespace, so a process does not nest another."""
 _ENTER = 'ip link set lo up && exec "$@"'
@@ -24,6 +26,9 @@ def ros_env(**extra: str) -> dict[str, str]:
                RMW_IMPLEMENTATION=env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp"))
     # Camera frames are megabytes: best-effort UDP fragments get lost; shared memory (and TCP) carry them.
     env.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "LARGE_DATA")
+    # Reliable deliveries acknowledged within milliseconds, not at Fast DDS's 3 s heartbeat (the file says why).
+    if FASTDDS_PROFILES.is_file():  # an installed package has no repository beside it: the image sets it
+        env.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(FASTDDS_PROFILES))
     env.update(extra)
     return env
 

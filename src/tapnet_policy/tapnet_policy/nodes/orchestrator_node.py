@@ -3,10 +3,11 @@
 ``cell_state``, re-perceives (``sim/capture``), opens a new container (``sim/swap_container``) when the policy
 finds no feasible placement in a multi setting, and stops when the source is empty or nothing more fits.
 
-A failed plan or execution is reported and the policy is asked for another box (``exclude_box_ids``); a
-policy that is down or restarting is waited for. With ``measure_held``, a chosen box with an uncertain
-extent is first shown held to the sim's measuring camera (``sim/present_held_box``, a shortcut for the
-executor lifting it there between pick and place), measured
+A failed execution is reported and the policy is asked for another box (``exclude_box_ids``), a failed
+motion plan for another grasp (``exclude_grasp_box_ids``/``exclude_grasp_axes``: that box by another face,
+or another box); a policy that is down or restarting is waited for. With ``measure_held``, a chosen box
+with an uncertain extent is first shown held to the sim's measuring camera (``sim/present_held_box``, a
+shortcut for the executor lifting it there between pick and place), measured
 (``tapnet_perception.held_box``) and planned again with its measured size (``only_box_id``: as held, else
 put back and grasped by any free face, ``any_grasp``); when the
 policy packs nothing, a box that its uncertain extent may have kept out is picked and measured
@@ -38,14 +39,26 @@ from tapnet_perception.rgbd import RgbdFrame
 
 from ..settings import Target
 from . import episode
-from ..decision import sizes_in_units
+from ..decision import matching_axes, sizes_in_units
 from .. import held_measure
 
 Response = GetNextPick.Response
 EVENT = "CELL_EVENT "
 """Prefix of the machine-readable lines the launcher reads from this node's stdout."""
-NOTHING_MOVED = ("plan:", "teleport:")
-"""Failure messages after which the source is as it was: ask again on the same scene."""
+MAX_PLAN_FAILURES_PER_BOX = 10
+"""An episode gives up after this many grasps per source box without a motion plan (nothing moved by them,
+so they are not pick attempts): beyond it the exclusions only cycle."""
+PLAN_FAILED, TELEPORT_FAILED = "plan:", "teleport:"
+"""Failure messages after which the source is as it was, so the policy is asked again on the same scene: the
+motion planner found no motion for the plan's grasp (out of reach, the arm blocked at the pick, ...), so the
+box is asked for by another grasp and left out once every grasp failed; the teleport found no box where the
+plan's cup would meet one, so that box is left out."""
+
+
+def grasp_exclusions(grasps: set[tuple[int, int]]) -> dict:
+    """GetNextPick request fields excluding ``grasps``, (box id, perceived local axis) pairs."""
+    pairs = sorted(grasps)
+    return {"exclude_grasp_box_ids": [box for box, _ in pairs], "exclude_grasp_axes": [axis for _, axis in pairs]}
 
 
 def emit(kind: str, **fields) -> None:
@@ -138,11 +151,12 @@ class OrchestratorNode(Node):
         state.header.stamp = self.get_clock().now().to_msg()
         self.cell_pub.publish(state)
 
-    def ask(self, sequence: int, excluded: set[int], request: GetNextPick.Request | None = None):
-        """GetNextPick (``request``, or any box but ``excluded``), waiting out a policy that is down or
-        restarting (POLICY_ERROR, no service)."""
+    def ask(self, sequence: int, excluded: set[int], request: GetNextPick.Request | None = None,
+            grasps: set[tuple[int, int]] = frozenset()):
+        """GetNextPick (``request``, or any box but ``excluded`` by any grasp but ``grasps``, (box id, local
+        axis) pairs), waiting out a policy that is down or restarting (POLICY_ERROR, no service)."""
         request = request or GetNextPick.Request(scene_sequence=sequence, only_box_id=-1,
-                                                 exclude_box_ids=sorted(excluded))
+                                                 exclude_box_ids=sorted(excluded), **grasp_exclusions(grasps))
         deadline = time.monotonic() + self.timeout_s
         while True:
             try:
@@ -155,9 +169,9 @@ class OrchestratorNode(Node):
                 return reply
             time.sleep(0.2)
 
-    def measured_plan(self, sequence: int, box, world_T_tip_pick: np.ndarray):
+    def measured_plan(self, sequence: int, box, world_T_tip_pick: np.ndarray, grasps: set[tuple[int, int]]):
         """(plan, "") for perceived ``box`` (a DetectedBox) measured as held by a tip at ``world_T_tip_pick``,
-        or (None, why)."""
+        by none of ``grasps`` (``ask``'s), or (None, why)."""
         box_id = box.id
         with self.phase("measure"):
             shown = self.call(self.present, PresentHeldBox.Request(tip_pose=matrix_to_pose(world_T_tip_pick)),
@@ -172,7 +186,7 @@ class OrchestratorNode(Node):
             measured = measure_held_box(frame, world_T_tip_held)
         if measured.status != "ok":
             return None, f"measure: box {box_id} held: {measured.status}"
-        request = GetNextPick.Request(scene_sequence=sequence, only_box_id=box_id)
+        request = GetNextPick.Request(scene_sequence=sequence, only_box_id=box_id, **grasp_exclusions(grasps))
         set_vector(request.measured_size, measured.size)
         request.measured_pose = matrix_to_pose(held_measure.picked_pose(world_T_tip_pick, world_T_tip_held,
                                                                          measured.world_T_box))
@@ -191,9 +205,15 @@ class OrchestratorNode(Node):
         """The scene's DetectedBox of id ``box_id``."""
         return next(b for b in scene.boxes if b.id == box_id)
 
-    def measure_uncertain(self, scene: SourceScene, skip: set[int]):
+    def perceived_axis(self, scene: SourceScene, plan) -> int:
+        """The local axis of the perceived box along which ``plan`` grasps it (a re-measured box's plan names
+        its measured frame's axis)."""
+        world_T_perceived = pose_to_matrix(self.perceived(scene, plan.box_id).pose)
+        return int(matching_axes(pose_to_matrix(plan.box_pose), world_T_perceived)[plan.grasp_axis])
+
+    def measure_uncertain(self, scene: SourceScene, skip: set[int], grasps: set[tuple[int, int]]):
         """(plan, failures) for the first box that its uncertain extent may have kept out and that, measured,
-        the policy can place; (None, failures) when there is none."""
+        the policy can place by none of ``grasps``; (None, failures) when there is none."""
         ids, sizes_m, poses = box_arrays(scene.boxes)
         mb = [(e.src, e.dst) for e in scene.edges if e.kind == held_measure.MB]
         container_m = np.asarray(self.container_size, float) * self.metres_per_unit
@@ -202,7 +222,7 @@ class OrchestratorNode(Node):
                                                   container_m, skip):
             index = int(np.flatnonzero(ids == box_id)[0])
             plan, why = self.measured_plan(scene.sequence, self.perceived(scene, box_id),
-                                           held_measure.top_tip_pose(poses[index], sizes_m[index]))
+                                           held_measure.top_tip_pose(poses[index], sizes_m[index]), grasps)
             if plan is not None:
                 return plan, failures
             failures.append(why)
@@ -263,19 +283,19 @@ class OrchestratorNode(Node):
             raise RuntimeError(f"scene reset failed: {reset.message}")
         with self.phase("perceive"):
             truth = self.wait_latest("truth", reset.stamp)
-        stamp, excluded, failures, records, retries = reset.stamp, set(), [], [], 0
-        max_attempts = 3 * len(truth.boxes)
-        attempts, status = 0, "done"
+        stamp, excluded, grasps, failures, records, retries = reset.stamp, set(), set(), [], [], 0
+        max_attempts, max_plan_failures = 3 * len(truth.boxes), MAX_PLAN_FAILURES_PER_BOX * len(truth.boxes)
+        attempts, plan_failures, status = 0, 0, "done"
         while True:
             with self.phase("perceive"):
                 scene = self.wait_latest("scene", stamp)
             if not scene.boxes:
                 break
-            if attempts >= max_attempts:
-                status = f"stuck: {attempts} pick attempts"
+            if attempts >= max_attempts or plan_failures >= max_plan_failures:
+                status = f"stuck: {attempts} pick attempts, {plan_failures} grasps without a motion"
                 break
             with self.phase("ask"):
-                reply = self.ask(scene.sequence, excluded)
+                reply = self.ask(scene.sequence, excluded, grasps=grasps)
             if reply is None or reply.status in (Response.POLICY_ERROR, Response.STALE_SCENE, Response.INVALID_REQUEST):
                 failures.append(f"policy: {reply.message if reply else 'no answer'}")
                 retries += 1
@@ -286,20 +306,20 @@ class OrchestratorNode(Node):
                 continue
             plan = reply.plan
             if reply.status == Response.NO_FEASIBLE_PLACEMENT and self.measure_held:
-                plan, measure_failures = self.measure_uncertain(scene, excluded)
+                plan, measure_failures = self.measure_uncertain(scene, excluded, grasps)
                 failures += measure_failures
                 if plan is not None:
                     reply.status = Response.OK
             elif self.measure_held and any((chosen := self.perceived(scene, plan.box_id)).uncertain):
-                measured, why = self.measured_plan(scene.sequence, chosen, pose_to_matrix(plan.pick_pose))
+                measured, why = self.measured_plan(scene.sequence, chosen, pose_to_matrix(plan.pick_pose), grasps)
                 if measured is None:
                     failures.append(why)
                     excluded.add(plan.box_id)
                     continue
                 plan = measured
             if reply.status == Response.NO_FEASIBLE_PLACEMENT:
-                if excluded and retries < self.max_scene_retries:
-                    retries, excluded = retries + 1, set()
+                if (excluded or grasps) and retries < self.max_scene_retries:
+                    retries, excluded, grasps = retries + 1, set(), set()
                     stamp = self.capture_stamp()
                     continue
                 opened = any(r[0] == cell.open_container for r in records)
@@ -311,13 +331,16 @@ class OrchestratorNode(Node):
                                   "sim/swap_container")
                     self.publish_cell(cell)
                     emit("container_opened", episode=k, container=cell.open_container)
-                    excluded, stamp = set(), self.capture_stamp()
+                    excluded, grasps, stamp = set(), set(), self.capture_stamp()
                     continue
                 status = "done" if not self.target.multi else f"stuck: {reply.message}"
                 break
-            attempts += 1
             with self.phase("execute"):
                 success, message = self.execute(plan)
+            if message.startswith(PLAN_FAILED):
+                plan_failures += 1
+            else:
+                attempts += 1
             if success:
                 records.append((plan.container_index, len(records), plan.packing_state, tuple(plan.slot_corner),
                                 tuple(plan.slot_extent)))
@@ -327,14 +350,17 @@ class OrchestratorNode(Node):
                 self.publish_cell(cell)
                 emit("placed", episode=k, pick=len(records), box=plan.box_id, container=plan.container_index,
                      decision_ms=round(reply.decision_ms, 2))
-                excluded, retries = set(), 0
+                excluded, grasps, retries = set(), set(), 0
             else:
                 failures.append(message)
                 emit("pick_failed", episode=k, box=plan.box_id, reason=message)
-                if message.startswith(NOTHING_MOVED):
+                if message.startswith(PLAN_FAILED):  # that grasp cannot be planned; another may be
+                    grasps.add((plan.box_id, self.perceived_axis(scene, plan)))
+                    continue
+                if message.startswith(TELEPORT_FAILED):
                     excluded.add(plan.box_id)
                     continue
-                excluded = set()
+                excluded, grasps = set(), set()
             stamp = self.capture_stamp()
         cell.done, cell.status = True, status
         self.publish_cell(cell)
@@ -347,7 +373,7 @@ class OrchestratorNode(Node):
         locations = np.asarray(final_truth.location)
         result = episode.episode_result(records, locations, cell.containers_opened, self.container_size, true_units,
                                         self.target.multi)
-        result.update(episode=k, status=status, attempts=attempts, failures=failures,
+        result.update(episode=k, status=status, attempts=attempts, plan_failures=plan_failures, failures=failures,
                       packed_in_truth=int((locations >= 0).sum()), left_in_source=int((locations == -1).sum()),
                       dropped=int((locations == -2).sum()), wall_s=round(time.monotonic() - start, 2))
         if self.out_dir:

@@ -11,9 +11,10 @@ container opens when the open one takes no box, a new scene comes when the sourc
 scene goes out ``--scene-gap-ms`` after it is published (untimed): in the cell, the orchestrator asks only
 once the scene has reached it, while the policy node converts it. Each plan is
 checked: a box of the scene, an opened container, inside it, overlapping no earlier placement, its extent a
-turn of the box's size. Writes JSON: round-trip, decision (the node's own ``decision_ms``) and transport
-(round trip less decision: DDS, executors, message conversion) milliseconds (p50, p95, max, mean) over the
-timed calls, statuses, invalid plans, the machine's load. Issue target: round trip p95 <= 30 ms.
+turn of the box's size with the policy's ``placement_clearance_m``. Writes JSON: round-trip, decision (the
+node's own ``decision_ms``) and transport (round trip less decision: DDS, executors, message conversion)
+milliseconds (p50, p95, max, mean) over the timed calls, statuses, invalid plans, the machine's load.
+Issue target: round trip p95 <= 30 ms.
 
 The round trip is timed by the client from ``call_async`` to the answer. ``--client-executor events`` (the
 default) waits with rclpy's C++ ``EventsExecutor``; ``single`` with the Python ``SingleThreadedExecutor``,
@@ -35,7 +36,7 @@ from ..decision import sizes_in_units
 from ..files import write_json
 from ..generators import generate, source_layout
 from . import loopback
-from .launch_cell import REPO_CONFIG, node_argv
+from .launch_cell import REPO_CONFIG, node_argv, node_parameters
 
 METRES_PER_UNIT = 0.004
 """Grid unit of config/cell.yaml's policy node."""
@@ -55,8 +56,8 @@ class SourceWalk:
     unrotated; ``remaining`` are the ids still in the source.
     """
 
-    def __init__(self, boxes: int, seed: int):
-        self.boxes, self.seed, self.episode = boxes, seed, -1
+    def __init__(self, boxes: int, seed: int, clearance_m: float = 0.0):
+        self.boxes, self.seed, self.episode, self.clearance_m = boxes, seed, -1, clearance_m
         self.new_episode()
 
     def new_episode(self) -> None:
@@ -80,8 +81,10 @@ class SourceWalk:
             problems.append(f"container {container} is not open (open: {self.open_container})")
         if corner.min() < 0 or np.any(corner + extent > CONTAINER_SIZE):
             problems.append(f"slot {corner.tolist()} + {extent.tolist()} leaves the container")
-        if sorted(extent.tolist()) != sorted(sizes_in_units(self.sizes_m[box_id], METRES_PER_UNIT)[0].tolist()):
-            problems.append(f"extent {extent.tolist()} is no turn of box {box_id}'s {self.units[box_id].tolist()}")
+        planned = sizes_in_units(self.sizes_m[box_id], METRES_PER_UNIT, self.clearance_m)[0]
+        if sorted(extent.tolist()) != sorted(planned.tolist()):
+            problems.append(f"extent {extent.tolist()} is no turn of box {box_id}'s {planned.tolist()} (its "
+                            f"{self.units[box_id].tolist()} with {self.clearance_m} m clearance)")
         for other, _, other_corner, other_extent in self.placements:
             if other == container and np.all((corner < np.add(other_corner, other_extent))
                                              & (np.asarray(other_corner) < corner + extent)):
@@ -131,7 +134,8 @@ def run(args) -> dict:
     scene_pub = node.create_publisher(SourceScene, "source_scene", LATCHED)
     cell_pub = node.create_publisher(CellState, "cell_state", LATCHED)
     client = node.create_client(GetNextPick, "get_next_pick")
-    walk, sequence = SourceWalk(args.boxes, args.seed), 0
+    clearance_m = node_parameters(args.params, "policy").get("placement_clearance_m", 0.0)
+    walk, sequence = SourceWalk(args.boxes, args.seed, clearance_m), 0
 
     def publish():
         nonlocal sequence

@@ -4,10 +4,13 @@ and the cell's real placements.
 Subscribes the latched ``source_scene`` and ``cell_state``; publishes ``chosen_pick/markers``. The policy is
 ``tapnet_policy.policies.make_policy(policy, seed, target, source)``. Each request restores a ``TapEnv`` from
 the scene (sizes rounded to grid units, precedence from the scene's edges) and the cell state's placements,
-so a restarted node continues where the cell is. The scene's boxes and precedence are converted once, when
-the scene arrives, not on every request. ``inference_threads`` caps torch's intra-op threads: one small
-network call a request is fastest on one thread, and on a loaded machine more threads wait on each other
-(measured with ``tapnet-pick-bench``: p95 decision 750 ms with 2 threads, 10 ms with 1, 2 cores under load).
+so a restarted node continues where the cell is. Each box is planned ``placement_clearance_m`` larger than
+perceived, the room the arm needs to lower it into its slot beside walls and neighbours (the motion
+planner's grasp size margin; 0 where the simulator teleports boxes). The scene's boxes and precedence are
+converted once, when the scene arrives, not on every request. ``inference_threads`` caps torch's intra-op
+threads: one small network call a request is fastest on one thread, and on a loaded machine more threads
+wait on each other (measured with ``tapnet-pick-bench``: p95 decision 750 ms with 2 threads, 10 ms with 1,
+2 cores under load). An answer waits for its marker to be acknowledged (``MARKER_ACK_S``).
 """
 from __future__ import annotations
 
@@ -18,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 import rclpy
 import torch
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from tapnet_interfaces.msg import EMS, CellState, PickPlan, SourceScene
@@ -34,6 +38,9 @@ from ..settings import Target
 from .. import decision
 
 Response = GetNextPick.Response
+MARKER_ACK_S = 1.0
+"""Longest an answer waits for its chosen-pick marker to reach every reader (the recorder): the marker is
+the bag's record of the decision, and a reliable sample not yet acknowledged dies with its publisher."""
 
 
 @dataclass(frozen=True)
@@ -57,6 +64,20 @@ class Scene:
             return cls(msg, ids, sizes_m, poses, None, str(error))
 
 
+def excluded_grasps(request, ids: np.ndarray) -> np.ndarray | None:
+    """``(n, 3)`` bool: the request's excluded boxes (every axis) and grasps (box id, local axis) over the
+    scene's ``ids``; ids not in the scene are ignored. None when the grasp lists do not pair up."""
+    boxes, axes = list(request.exclude_grasp_box_ids), list(request.exclude_grasp_axes)
+    if len(boxes) != len(axes) or any(axis > 2 for axis in axes):
+        return None
+    excluded = np.repeat(np.isin(ids, np.asarray(request.exclude_box_ids, dtype=np.int64))[:, None], 3, axis=1)
+    row = {int(box_id): k for k, box_id in enumerate(ids)}
+    for box_id, axis in zip(boxes, axes):
+        if box_id in row:
+            excluded[row[box_id], axis] = True
+    return excluded
+
+
 class PolicyNode(Node):
 
     def __init__(self):
@@ -66,6 +87,7 @@ class PolicyNode(Node):
         target = Target(self.declare_parameter("target", "multi-last").value)
         source = self.declare_parameter("source_kind", "rand").value
         self.metres_per_unit = self.declare_parameter("metres_per_unit", 0.004).value
+        self.clearance_m = self.declare_parameter("placement_clearance_m", 0.0).value
         size = tuple(int(v) for v in self.declare_parameter("container_size_units", [100, 100, 100]).value)
         self.world_T_container = np.eye(4)
         self.world_T_container[:3, 3] = self.declare_parameter("container_min_corner", [-0.2, 0.32, 0.76]).value
@@ -138,11 +160,16 @@ class PolicyNode(Node):
             prec = decision.in_measured_frame(prec, held, scene.poses[held], poses[held])
         elif held is not None:
             prec = decision.released(prec, held)
-        excluded = np.isin(ids, np.asarray(request.exclude_box_ids, dtype=np.int64))
+        excluded = excluded_grasps(request, ids)
+        if excluded is None:
+            return (Response.INVALID_REQUEST, f"exclude_grasp_box_ids ({len(request.exclude_grasp_box_ids)}) and "
+                    f"exclude_grasp_axes ({len(request.exclude_grasp_axes)}) must pair up, axes 0-2")
+        if held is not None:  # exclusions name the perceived frame's axes; the held box is planned in its measured one
+            excluded[held] = excluded[held][decision.matching_axes(poses[held], scene.poses[held])]
         faces = decision.graspable_faces(prec, poses, sizes_m, self.source_area)
         records = [(p.container_index, p.pick_index, p.packing_state, p.corner, p.extent) for p in cell.placements]
         try:
-            decision.restore(self.env, decision.sizes_in_units(sizes_m, self.metres_per_unit), prec,
+            decision.restore(self.env, decision.sizes_in_units(sizes_m, self.metres_per_unit, self.clearance_m), prec,
                              decision.placements_by_container(records, cell.open_container),
                              decision.state_filter(faces, excluded, held, any_grasp))
         except ValueError as error:
@@ -150,11 +177,14 @@ class PolicyNode(Node):
         chosen = decision.decide(self.env, self.policy, faces, poses)
         if chosen is None:
             return (Response.NO_FEASIBLE_PLACEMENT,
-                    f"no box of {len(ids)} ({int(excluded.sum())} excluded, {len(self.env.unpackable)} perceived "
+                    f"no box of {len(ids)} ({int(excluded.all(axis=1).sum())} excluded, "
+                    f"{len(self.env.unpackable)} perceived "
                     f"larger than the container) fits container {cell.open_container}")
         self.fill_plan(plan, chosen, int(ids[chosen.index]), sizes_m[chosen.index], poses[chosen.index])
         self.marker_pub.publish(box_markers(scene.msg.header, "chosen_pick", [
             (plan.box_id, sizes_m[chosen.index], poses[chosen.index])], 1.0))
+        # answered only once the recorder has the marker: a node killed after answering loses none
+        self.marker_pub.wait_for_all_acked(Duration(seconds=MARKER_ACK_S))
         return Response.OK, ""
 
     def fill_plan(self, plan: PickPlan, chosen: decision.Decision, box_id: int, size_m, world_T_box):

@@ -17,12 +17,14 @@ segmentation mask pass).
 from __future__ import annotations
 
 import threading
+import time
 
 import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseStamped
 from rclpy.action import ActionServer, CancelResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from sensor_msgs.msg import CameraInfo, Image, JointState
@@ -43,6 +45,10 @@ from . import teleport
 from .sim_thread import SimThread
 
 import pybullet as p  # noqa: E402  (after the cell, which connects it)
+
+FRAME_ACK_S = 5.0
+"""Longest a capture waits for its frames to reach every reliable reader (``SimNode.wait_for_frames_acked``);
+a reader that takes longer is too slow for the cell, and the capture goes on without it."""
 
 
 class SimNode(LifecycleNode):
@@ -128,7 +134,18 @@ class SimNode(LifecycleNode):
             self.pubs[f"{camera}/color/image_raw"].publish(array_to_image(frame.color, optical))
             self.pubs[f"{camera}/depth/image_raw"].publish(array_to_image(frame.depth, optical))
         self.pubs["truth"].publish(self.ground_truth(header))
+        self.wait_for_frames_acked()
         return header.stamp
+
+    def wait_for_frames_acked(self):
+        """Hold the capture until every reliable reader has the frames (at most ``FRAME_ACK_S``): a capture
+        is answered, and the cell goes on, only once they are delivered, so the recorder's bag has each frame
+        and the sim can stop after the last capture without taking frames still in flight with it."""
+        deadline = time.monotonic() + FRAME_ACK_S
+        for camera in CAMERA_NAMES:
+            for kind in ("camera_info", "color/image_raw", "depth/image_raw"):
+                left = max(deadline - time.monotonic(), 0.0)
+                self.pubs[f"{camera}/{kind}"].wait_for_all_acked(Duration(nanoseconds=int(left * 1e9)))
 
     def ground_truth(self, header) -> GroundTruth:
         scene, config = self.cell.scene, self.cell.config
