@@ -101,6 +101,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv=None) -> int:
+    launch_cell.stoppable_by_sigint()
     loopback.enter()
     return run(parse_args(sys.argv[1:] if argv is None else argv))
 

@@ -290,11 +290,16 @@ def run(args) -> int:
     return 0 if code == 0 and len(results) == episodes else 1
 
 
+def stoppable_by_sigint() -> None:
+    """Take SIGINT as KeyboardInterrupt even where it was ignored: a shell without job control starts
+    background commands with SIGINT ignored, and Python then leaves it so, but Ctrl-C (or `kill -INT`)
+    must still stop the cell and write its summary."""
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
 def main(argv=None) -> int:
     args = parse_args(sys.argv[1:] if argv is None else argv)
-    # A shell without job control starts background commands with SIGINT ignored, and Python then leaves
-    # it ignored: Ctrl-C (or `kill -INT`) must still stop the cell and write its summary.
-    signal.signal(signal.SIGINT, signal.default_int_handler)
+    stoppable_by_sigint()
     loopback.enter()
     return run(args)
 

@@ -170,14 +170,15 @@ class OrchestratorNode(Node):
             time.sleep(0.2)
 
     def measured_plan(self, sequence: int, box, world_T_tip_pick: np.ndarray, grasps: set[tuple[int, int]]):
-        """(plan, "") for perceived ``box`` (a DetectedBox) measured as held by a tip at ``world_T_tip_pick``,
-        by none of ``grasps`` (``ask``'s), or (None, why)."""
+        """(plan, "", False) for perceived ``box`` (a DetectedBox) measured as held by a tip at
+        ``world_T_tip_pick``, by none of ``grasps`` (``ask``'s), or (None, why, box_refused): ``box_refused``
+        when the measured box fits nowhere, else the tip's grasp failed (it could not be shown or measured)."""
         box_id = box.id
         with self.phase("measure"):
             shown = self.call(self.present, PresentHeldBox.Request(tip_pose=matrix_to_pose(world_T_tip_pick)),
                               "sim/present_held_box")
             if not shown.success:
-                return None, f"measure: {shown.message}"
+                return None, f"measure: {shown.message}", False
             camera_T = pose_to_matrix(shown.camera_pose)
             frame = RgbdFrame(color=image_to_array(shown.color), depth=image_to_array(shown.depth),
                               K=np.asarray(shown.camera_info.k, float).reshape(3, 3), world_T_camera=camera_T,
@@ -185,7 +186,7 @@ class OrchestratorNode(Node):
             world_T_tip_held = pose_to_matrix(shown.held_tip_pose)
             measured = measure_held_box(frame, world_T_tip_held)
         if measured.status != "ok":
-            return None, f"measure: box {box_id} held: {measured.status}"
+            return None, f"measure: box {box_id} held: {measured.status}", False
         request = GetNextPick.Request(scene_sequence=sequence, only_box_id=box_id, **grasp_exclusions(grasps))
         set_vector(request.measured_size, measured.size)
         request.measured_pose = matrix_to_pose(held_measure.picked_pose(world_T_tip_pick, world_T_tip_held,
@@ -196,9 +197,10 @@ class OrchestratorNode(Node):
             with self.phase("ask"):
                 reply = self.ask(sequence, set(), request)
             if reply is not None and reply.status == Response.OK:
-                return reply.plan, ""
-        return None, f"measure: box {box_id} measured {np.round(measured.size, 3).tolist()} m: " \
-                     f"{reply.message if reply else 'no answer'}"
+                return reply.plan, "", False
+        why = f"measure: box {box_id} measured {np.round(measured.size, 3).tolist()} m: " \
+              f"{reply.message if reply else 'no answer'}"
+        return None, why, True
 
     @staticmethod
     def perceived(scene: SourceScene, box_id: int):
@@ -221,8 +223,8 @@ class OrchestratorNode(Node):
         for box_id in held_measure.worth_measuring(ids, sizes_m, poses, [b.uncertain for b in scene.boxes], mb,
                                                   container_m, skip):
             index = int(np.flatnonzero(ids == box_id)[0])
-            plan, why = self.measured_plan(scene.sequence, self.perceived(scene, box_id),
-                                           held_measure.top_tip_pose(poses[index], sizes_m[index]), grasps)
+            plan, why, _ = self.measured_plan(scene.sequence, self.perceived(scene, box_id),
+                                              held_measure.top_tip_pose(poses[index], sizes_m[index]), grasps)
             if plan is not None:
                 return plan, failures
             failures.append(why)
@@ -311,10 +313,14 @@ class OrchestratorNode(Node):
                 if plan is not None:
                     reply.status = Response.OK
             elif self.measure_held and any((chosen := self.perceived(scene, plan.box_id)).uncertain):
-                measured, why = self.measured_plan(scene.sequence, chosen, pose_to_matrix(plan.pick_pose), grasps)
-                if measured is None:
+                measured, why, box_refused = self.measured_plan(scene.sequence, chosen, pose_to_matrix(plan.pick_pose),
+                                                                grasps)
+                if measured is None:  # the box as measured fits nowhere, or this grasp could not show it
                     failures.append(why)
-                    excluded.add(plan.box_id)
+                    if box_refused:
+                        excluded.add(plan.box_id)
+                    else:
+                        grasps.add((plan.box_id, self.perceived_axis(scene, plan)))
                     continue
                 plan = measured
             if reply.status == Response.NO_FEASIBLE_PLACEMENT:
