@@ -19,6 +19,7 @@ import subprocess
 import sys
 import time
 
+from tapnet_policy.files import write_json
 from tapnet_policy.nodes.loopback import FASTDDS_PROFILES, enter, ros_env
 
 PROFILE_VAR = "FASTRTPS_DEFAULT_PROFILES_FILE"
@@ -99,8 +100,7 @@ def main() -> int:
         print(f"{name}: wait_for_all_acked median {figures[name]['median_ms']} ms, max {figures[name]['max_ms']} ms "
               f"over {len(waits)} samples")
     if args.out:
-        with open(args.out, "w", encoding="utf-8") as f:
-            json.dump(figures, f, indent=1)
+        write_json(args.out, figures)
     return 0
 
 
