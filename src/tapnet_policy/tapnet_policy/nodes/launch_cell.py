@@ -31,7 +31,7 @@ from ..settings import Target
 from . import loopback
 from .episode import mean_of
 
-REPO_CONFIG = Path(__file__).resolve().parents[4] / "config" / "cell.yaml"
+REPO_CONFIG = loopback.REPO_CONFIG_DIR / "cell.yaml"
 NODES = {
     "sim": "tapnet_sim.nodes.sim_node",
     "source_perception": "tapnet_perception.nodes.source_perception_node",

@@ -11,7 +11,9 @@ import subprocess
 import sys
 from pathlib import Path
 
-FASTDDS_PROFILES = Path(__file__).resolve().parents[4] / "config" / "fastdds.xml"
+REPO_CONFIG_DIR = Path(__file__).resolve().parents[4] / "config"
+"""The repository's ``config/`` beside an editable install (the cell's parameters, the Fast DDS profile)."""
+FASTDDS_PROFILES = REPO_CONFIG_DIR / "fastdds.xml"
 """Fast DDS profile of every node started here (heartbeat timing)."""
 GUARD = "TAPNET_LOOPBACK_NETNS"
 """Set to "1" inside the namespace, so a process does not nest another."""
