@@ -126,6 +126,7 @@ class Graph:
         a = self.args
         return {"source_perception": {"mode": a.perception}, "motion_executor": {"mode": a.motion},
                 "policy": {"policy": a.policy, "seed": a.seed, "target": a.target, "source_kind": a.generator,
+                           "marker_readers": 1,  # the recorder
                            **({"placement_clearance_m": 0.0} if a.motion == "teleport" else {})},
                 "recorder": {"path": str(self.out / "bag"),
                              "topics": json.dumps(self.recorded)}}.get(name, {})

@@ -10,7 +10,8 @@ planner's grasp size margin; 0 where the simulator teleports boxes). The scene's
 converted once, when the scene arrives, not on every request. ``inference_threads`` caps torch's intra-op
 threads: one small network call a request is fastest on one thread, and on a loaded machine more threads
 wait on each other (measured with ``tapnet-pick-bench``: p95 decision 750 ms with 2 threads, 10 ms with 1,
-2 cores under load). An answer waits for its marker to be acknowledged (``MARKER_ACK_S``).
+2 cores under load). An answer waits for its marker to be acknowledged by ``marker_readers`` readers at
+least (``publish_acknowledged``).
 """
 from __future__ import annotations
 
@@ -41,6 +42,10 @@ Response = GetNextPick.Response
 MARKER_ACK_S = 1.0
 """Longest an answer waits for its chosen-pick marker to reach every reader (the recorder): the marker is
 the bag's record of the decision, and a reliable sample not yet acknowledged dies with its publisher."""
+MARKER_MATCH_S = 10.0
+"""Longest an answer waits for the marker publisher to match ``marker_readers`` readers. A reader not yet
+matched is not waited for by the acknowledgement: a policy node killed after its second answer, still
+unmatched with the recorder on a loaded machine, took two markers with it (a CI run of the fault test)."""
 
 
 @dataclass(frozen=True)
@@ -88,6 +93,7 @@ class PolicyNode(Node):
         source = self.declare_parameter("source_kind", "rand").value
         self.metres_per_unit = self.declare_parameter("metres_per_unit", 0.004).value
         self.clearance_m = self.declare_parameter("placement_clearance_m", 0.0).value
+        self.marker_readers = self.declare_parameter("marker_readers", 0).value
         size = tuple(int(v) for v in self.declare_parameter("container_size_units", [100, 100, 100]).value)
         self.world_T_container = np.eye(4)
         self.world_T_container[:3, 3] = self.declare_parameter("container_min_corner", [-0.2, 0.32, 0.76]).value
@@ -181,11 +187,18 @@ class PolicyNode(Node):
                     f"{len(self.env.unpackable)} perceived "
                     f"larger than the container) fits container {cell.open_container}")
         self.fill_plan(plan, chosen, int(ids[chosen.index]), sizes_m[chosen.index], poses[chosen.index])
-        self.marker_pub.publish(box_markers(scene.msg.header, "chosen_pick", [
+        self.publish_acknowledged(box_markers(scene.msg.header, "chosen_pick", [
             (plan.box_id, sizes_m[chosen.index], poses[chosen.index])], 1.0))
-        # answered only once the recorder has the marker: a node killed after answering loses none
-        self.marker_pub.wait_for_all_acked(Duration(seconds=MARKER_ACK_S))
         return Response.OK, ""
+
+    def publish_acknowledged(self, markers: MarkerArray) -> None:
+        """Publish the chosen pick's markers once ``marker_readers`` readers are matched, and return once
+        they have them: the answer goes out after, so a node killed after answering loses no marker."""
+        deadline = time.monotonic() + MARKER_MATCH_S
+        while self.marker_pub.get_subscription_count() < self.marker_readers and time.monotonic() < deadline:
+            time.sleep(0.01)
+        self.marker_pub.publish(markers)
+        self.marker_pub.wait_for_all_acked(Duration(seconds=MARKER_ACK_S))
 
     def fill_plan(self, plan: PickPlan, chosen: decision.Decision, box_id: int, size_m, world_T_box):
         axis = chosen.state // 2
