@@ -64,3 +64,18 @@ def test_robot__wrists_track_a_fast_swing_because_frame_links_weigh_next_to_noth
     assert report.max_tracking_error_rad < 0.02  # 0.87 rad behind at the end with pybullet's default inertia
     np.testing.assert_allclose(report.final_q_rad, swung, atol=1e-3)
     cell.robot.reset(home)
+
+
+def test_robot__a_stretched_idle_arm_stays_put_while_boxes_settle(cell):
+    # the arm over the container after a place (a cell run's joints): at the settle rate's coarse step its
+    # position controller alone let the shoulder sag 0.34 rad within 0.8 s, down into the container
+    stretched = np.array([1.54, -0.869, 0.986, 1.453, 1.571, 3.111])
+    cell.robot.reset(stretched)
+    box = cell.scene.spawn_box(np.array([40, 40, 30]), np.array([[1.0, 0, 0, 0.0], [0, 1, 0, -0.5], [0, 0, 1, 1.2],
+                                                                 [0, 0, 0, 1]]))
+    try:
+        assert cell.scene.settle().settled
+        np.testing.assert_allclose(cell.robot.q(), stretched, atol=1e-4)
+    finally:
+        assert box == len(cell.scene.box_bodies) - 1
+        cell.scene.remove_last_box()

@@ -57,3 +57,12 @@ def test_first_contact__the_cup_meets_what_is_there_not_what_the_plan_thought_wa
         assert cell.scene.box_id_of_body(body) == -1 and np.isclose(offset, 0.05, atol=2e-3)
         # high above the cell: nothing
         assert cell.scene.first_contact(tip_pose(top + [0, 0, 2.0], down), teleport.CUP_LOOKOUT_M)[0] == -1
+
+
+def test_park__a_shipped_box_beyond_the_floor_stays_put_and_lets_the_scene_settle():
+    with Cell(prefer_egl=False) as cell:
+        box = cell.scene.spawn_box(np.array([40, 40, 30]), box_pose(0.0, -0.5, 0.9))
+        teleport.park(cell.client, cell.scene.box_bodies[box], 30)   # x 9 m: beyond the 10 m floor's edge
+        report = cell.scene.settle()
+        assert report.settled and report.sim_time_s < 0.1
+        np.testing.assert_allclose(cell.scene.world_T_box(box)[:3, 3], teleport.storage_pose(30)[:3, 3], atol=1e-6)

@@ -43,6 +43,7 @@ class Cell:
         """Which renderer draws the images ('egl' or 'tiny')."""
         self.scene = Scene(self.client, config)
         self.robot = Robot(self.client, config, self.scene.world_T_robot_base, self.name_of_body)
+        self.scene.arm_brake = self.robot.braked
         self.suction = SuctionGripper(self.robot, self.scene.box_bodies)
         cameras = {"source": config.source_camera, "container": config.container_camera,
                    "held_box": config.held_box_camera, "overview": config.overview_camera}

@@ -107,6 +107,18 @@ class Robot:
             p.resetJointState(self.body, joint, q, 0.0, physicsClientId=self.client)
         self._command(q_rad, np.zeros(6))
 
+    def braked(self) -> Callable[[], None]:
+        """What holds the idle arm where it stands now while boxes settle, called after each physics step:
+        it puts the joints back there, at rest. The position controller's gains suit the control step
+        (`PhysicsConfig.physics_hz`); at the settle step a stretched arm sagged 0.34 rad at the shoulder
+        within 0.8 s, into the container it had just filled. A real arm idles with its brakes on."""
+        q = self.q()
+
+        def hold() -> None:
+            for joint, q_j in zip(self.joints, q):
+                p.resetJointState(self.body, joint, q_j, 0.0, physicsClientId=self.client)
+        return hold
+
     def q(self) -> np.ndarray:
         """(6,) measured joint positions (rad)."""
         return np.array([s[0] for s in p.getJointStates(self.body, self.joints, physicsClientId=self.client)])

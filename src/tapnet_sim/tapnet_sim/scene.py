@@ -5,7 +5,7 @@ Sizes come in integer grid units ((n, 3), as the benchmark's generators give the
 `SimConfig.scale` only. Each box's shapes are `LookConfig.seam_m` smaller than nominal along every axis.
 """
 from dataclasses import dataclass
-from typing import Optional
+from typing import Callable, Optional
 
 import numpy as np
 import pybullet as p
@@ -66,6 +66,8 @@ class Scene(Workspace):
         self.box_bodies: list[int] = []
         self.box_sizes_units: list[np.ndarray] = []
         self._texture = cardboard_texture(client) if config.look.style == "cardboard" else None
+        self.arm_brake: Optional[Callable[[], Callable[[], None]]] = None
+        """Set by the cell once its robot exists (`Robot.braked`): what holds the idle arm while boxes settle."""
 
     # ---- spawning --------------------------------------------------------------------------------------
     def add_boxes_stacked(self, sizes_units, rng: np.random.Generator) -> SettleReport:
@@ -223,11 +225,13 @@ class Scene(Workspace):
         physics = self.config.physics
         max_steps = round(max_s * physics.settle_hz)
         check_every = max(1, physics.settle_hz // 60)
+        hold = self.arm_brake() if self.arm_brake else lambda: None
         p.setTimeStep(1.0 / physics.settle_hz, physicsClientId=self.client)
         try:
             for step in range(check_every, max_steps + check_every, check_every):
                 for _ in range(check_every):
                     p.stepSimulation(physicsClientId=self.client)
+                    hold()
                 if self._at_rest(speed_mps, spin_radps):
                     return SettleReport(True, step / physics.settle_hz)
             return SettleReport(False, max_steps / physics.settle_hz)

@@ -46,6 +46,11 @@ from .sim_thread import SimThread
 
 import pybullet as p  # noqa: E402  (after the cell, which connects it)
 
+RESULT_KEEP_S = 10
+"""How long a finished trajectory goal is kept for its result request (s). The executor asks at once; rclpy's
+default, 900 s, kept every goal's trajectory (about 2 MB of messages a pick at 250 Hz), and the sim grew
+about 18 MB an episode with the arm."""
+
 FRAME_ACK_S = 5.0
 """Longest a capture waits for its frames to reach every reliable reader (``SimNode.wait_for_frames_acked``);
 a reader that takes longer is too slow for the cell, and the capture goes on without it."""
@@ -89,7 +94,8 @@ class SimNode(LifecycleNode):
             self.create_service(srv_type, name, lambda request, response, cb=callback: self.sim.call(cb, request, response),
                                 callback_group=group)
         self.action_server = ActionServer(self, ExecuteTrajectory, "sim/execute_trajectory", self.on_execute,
-                                          cancel_callback=lambda _: CancelResponse.ACCEPT, callback_group=group)
+                                          cancel_callback=lambda _: CancelResponse.ACCEPT, callback_group=group,
+                                          result_timeout=RESULT_KEEP_S)
         self.create_timer(1.0 / self.get_parameter("joint_state_hz").value, self.publish_joints,
                           callback_group=MutuallyExclusiveCallbackGroup())
         self.get_logger().info(f"cell configured, renderer {self.cell.renderer.name}")
@@ -254,10 +260,7 @@ class SimNode(LifecycleNode):
             if box_id in self.shipped:
                 continue
             self.shipped[box_id] = self.open_container
-            body = scene.box_bodies[box_id]
-            p.resetBasePositionAndOrientation(body, *pose_from_matrix(teleport.storage_pose(len(self.shipped))),
-                                              physicsClientId=self.cell.client)
-            p.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0], physicsClientId=self.cell.client)
+            teleport.park(self.cell.client, scene.box_bodies[box_id], len(self.shipped))
         self.open_container = request.container_index
         scene.settle()
         response.success, response.message = True, f"container {request.container_index} in place"

@@ -7,8 +7,9 @@ is snapped to the nearest signed permutation (box frames differ by one) and appl
 from __future__ import annotations
 
 import numpy as np
+import pybullet as p
 
-from tapnet_sim.frames import matrix_from_pose
+from tapnet_sim.frames import matrix_from_pose, pose_from_matrix
 from tapnet_sim.robot import JointTrajectory
 
 SOURCE, ELSEWHERE = -1, -2
@@ -55,8 +56,18 @@ def teleport_target(world_T_sim: np.ndarray, world_T_perceived: np.ndarray, worl
 
 
 def storage_pose(slot: int) -> np.ndarray:
-    """(4, 4) pose of storage slot ``slot`` on the floor far from the cell (one box a 0.5 m cell)."""
+    """(4, 4) pose of storage slot ``slot`` far from the cell, one box a 0.5 m cell (the sim parks shipped
+    boxes there static: most slots lie beyond the floor's edge)."""
     return matrix_from_pose(STORAGE_ORIGIN_M + [0.5 * (slot % 20), 0.5 * (slot // 20), 0.0], [0, 0, 0, 1])
+
+
+def park(client: int, body: int, slot: int) -> None:
+    """Put a shipped box's pybullet ``body`` in storage slot ``slot``, static: most slots lie beyond the
+    floor, and a box falling there for ever kept every later settle from coming to rest (each ran its full
+    ``settle_max_s``)."""
+    p.resetBasePositionAndOrientation(body, *pose_from_matrix(storage_pose(slot)), physicsClientId=client)
+    p.changeDynamics(body, -1, mass=0.0, physicsClientId=client)
+    p.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0], physicsClientId=client)
 
 
 def chunks(times_s: np.ndarray, positions_rad: np.ndarray, chunk_s: float) -> list[JointTrajectory]:
