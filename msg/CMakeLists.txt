@@ -29,6 +29,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/TeleportBox.srv"
   "srv/PresentHeldBox.srv"
   "srv/SwapContainer.srv"
+  "srv/CheckGrasps.srv"
   "action/ExecutePickPlace.action"
   "action/ExecuteTrajectory.action"
   DEPENDENCIES geometry_msgs std_msgs action_msgs builtin_interfaces trajectory_msgs sensor_msgs

@@ -58,6 +58,7 @@ def test_plan_pick_place__slab_over_the_target_blocks_the_arm_at_the_pick_pose(p
     result = planner.plan_pick_place([TARGET, shelf], 0, 4, 1, SLOT_CORNER, SLOT_EXTENT, q_home)
     assert isinstance(result, PlanFailure)
     assert result.reason.startswith("collision of") and "with box 1 at the pose (pick)" in result.reason
+    assert result.at_pick   # whatever the slot
 
 
 def test_check_line__batched_fk_matches_pinocchio_geometry(planner):
@@ -145,6 +146,7 @@ def test_plan_pick_place__blocked_place_pose_is_reported_as_such(planner, q_home
     result = planner.plan_pick_place([flat], 0, 4, 1, np.zeros(3), np.full(3, 0.064), q_home)
     assert isinstance(result, PlanFailure) and result.infeasible
     assert "at the pose (place)" in result.reason
+    assert result.motion == "place" and not result.at_pick   # another slot may take it
 
 
 @pytest.mark.parametrize("above_m", [0.005, 0.001])
@@ -200,23 +202,24 @@ def test_top_views_overlap__oriented_boxes_seen_from_above(offset_m, yaw_deg, de
     assert top_views_overlap(a, Obstacle("b", world_T_b, np.full(3, 0.1)), depth_m) is overlap
 
 
-@pytest.mark.parametrize("overlap_m, planned", [(0.0005, True), (0.0015, False)])
-def test_plan_pick_place__box_wedged_against_a_wall_slides_straight_up_it(planner, q_home, overlap_m, planned):
+@pytest.mark.parametrize("overlap_m", [0.0005, 0.0015])
+def test_plan_pick_place__box_wedged_against_a_wall_slides_straight_up_it(planner, q_home, overlap_m):
     # Flush with the source area's -y wall (y = -0.74) and with a taller neighbour on its +y side, each
-    # overlapping it by overlap_m at detected sizes: no escape moves it away from both, so it rises
-    # straight up along them, as long as it overlaps them by no more than slide_depth_m (1 mm).
+    # overlapping it by overlap_m at detected sizes: within slide_depth_m (1 mm) of both, no escape moves
+    # it away from either, so it rises straight up along them. Deeper, the neighbour is perception's error
+    # (two boxes cannot overlap): cut back clear of the box, it leaves room to lift the box off the wall.
     y = -0.74 + 0.05 - overlap_m
     wedged = SceneBox(0, translation(0.0, y, 0.80), np.array([0.12, 0.10, 0.10]))
     neighbour = SceneBox(1, translation(0.0, y + 0.10 - overlap_m, 0.85), np.array([0.12, 0.10, 0.20]))
     plan = planner.plan_pick_place([wedged, neighbour], 0, 4, 1, SLOT_CORNER, SLOT_EXTENT, q_home)
-    assert isinstance(plan, PickPlacePlan) == planned, plan
-    if planned:
-        lift_off = next(seg for seg in plan.segments if seg.name == "lift")
-        world_T_tcp = np.asarray(planner.layout.world_T_base) @ planner.kin.fk(lift_off.q_end)
-        np.testing.assert_allclose(world_T_tcp[:3, 3] - plan.world_T_tool_pick[:3, 3],
-                                   [0.0, 0.0, planner.config.lift_off_m], atol=1e-6)
+    assert isinstance(plan, PickPlacePlan), plan
+    lift_off = next(seg for seg in plan.segments if seg.name == "lift")
+    world_T_tcp = np.asarray(planner.layout.world_T_base) @ planner.kin.fk(lift_off.q_end)
+    moved = world_T_tcp[:3, 3] - plan.world_T_tool_pick[:3, 3]
+    if overlap_m < planner.config.slide_depth_m:
+        np.testing.assert_allclose(moved, [0.0, 0.0, planner.config.lift_off_m], atol=1e-6)
     else:
-        assert "held box with" in plan.reason and "(lift)" in plan.reason
+        assert moved[1] > 0.0005 and moved[2] == pytest.approx(planner.config.lift_off_m, abs=1e-6)
 
 
 @pytest.mark.parametrize("shift_m", [0.0, 0.01])
@@ -376,3 +379,59 @@ def test_plan_pick_place__box_lowered_into_a_corner_slot_with_only_the_size_marg
     assert isinstance(plan, PickPlacePlan), plan
     container_p_box = plan.world_T_box_placed[:3, 3] - planner.layout.world_T_container[:3, 3]
     np.testing.assert_allclose(container_p_box[:2], SLOT_EXTENT[:2] / 2, atol=1e-12)
+
+
+def test_pick_failure__top_face_taken_faces_looking_away_or_down_not(planner, q_home):
+    far = SceneBox(0, translation(0.0, -0.62, 0.84), np.array([0.16, 0.20, 0.18]))
+    assert planner.pick_failure([far], 0, 2, 1, q_home) is None
+    down = planner.pick_failure([far], 0, 2, -1, q_home)
+    assert down.infeasible and "faces down" in down.reason
+    away = planner.pick_failure([far], 0, 1, -1, q_home)   # the face looking away from the arm
+    assert away.infeasible and away.reason.startswith("no IK for the pick pose") and "out of reach" in away.reason
+    assert away.at_pick
+    assert planner.pick_failure([far], 3, 2, 1, q_home) == PlanFailure("box 3 not in scene")
+
+
+def test_pick_failure__agrees_with_a_whole_plan_into_an_empty_container(planner, q_home):
+    size = np.array([0.16, 0.20, 0.18])
+    agree, taken = 0, 0
+    for x in (-0.2, 0.2):
+        for y in (-0.6, -0.45, -0.3):
+            box = SceneBox(0, translation(x, y, 0.75 + size[2] / 2), size)
+            for axis in range(3):
+                u, v = (i for i in range(3) if i != axis)
+                for side in (1, -1):
+                    pick = planner.pick_failure([box], 0, axis, side, q_home)
+                    plan = planner.plan_pick_place([box], 0, 2 * axis, side, np.zeros(3),
+                                                   size[[u, v, axis]] + 0.004, q_home)
+                    agree += (pick is None) == isinstance(plan, PickPlacePlan)
+                    taken += pick is None
+    assert agree == 36 and 6 <= taken < 36   # every top face, and not every face
+
+
+def test_cleared_of__a_neighbour_perceived_into_the_target_is_cut_back_by_the_least_it_takes():
+    from tapnet_motion.collision import box_contact
+    from tapnet_motion.plan_scene import cleared_of
+
+    target = Obstacle("box 1", translation(0.03, -0.6, 0.985), np.array([0.2, 0.23, 0.18]))
+    neighbour = Obstacle("box 0", translation(0.2, -0.6, 1.02), np.array([0.22, 0.25, 0.04]))  # 4 cm into it
+    cut = cleared_of(neighbour, target, 0.001, 0.006)
+    np.testing.assert_allclose(cut.size_m, [0.174, 0.25, 0.04])   # its -x face back beyond the target's +x
+    assert cut.world_T_box[0, 3] == pytest.approx(0.223)
+    assert box_contact(cut, target)[0] == pytest.approx(0.006, abs=1e-6)
+    apart = Obstacle("box 2", translation(0.3, -0.6, 1.02), np.array([0.2, 0.2, 0.04]))
+    assert cleared_of(apart, target, 0.001, 0.006) is apart
+    assert cleared_of(neighbour, target, 0.05, 0.006) is neighbour    # within the allowed depth
+
+
+def test_plan_pick_place__a_neighbour_perceived_into_the_target_does_not_stop_its_lift(planner, q_home, monkeypatch):
+    # the target re-measured while held, taller than perceived: the perceived neighbour beside it, whose
+    # near side the target hid, now reaches 2 cm into it
+    target = SceneBox(0, translation(0.0, -0.5, 0.84), np.array([0.20, 0.20, 0.18]))
+    neighbour = SceneBox(1, translation(0.18, -0.5, 0.88), np.array([0.20, 0.20, 0.04]))
+    slot = (np.zeros(3), np.array([0.204, 0.204, 0.184]))
+    assert isinstance(planner.plan_pick_place([target, neighbour], 0, 4, 1, *slot, q_home), PickPlacePlan)
+    import tapnet_motion.planner as planner_module
+    monkeypatch.setattr(planner_module, "cleared_of", lambda ob, target, depth_m, gap_m: ob)
+    kept = planner.plan_pick_place([target, neighbour], 0, 4, 1, *slot, q_home)
+    assert isinstance(kept, PlanFailure) and "with box 1" in kept.reason

@@ -137,6 +137,36 @@ def test_ros_cell__excluded_grasps_are_not_planned(probe):
     assert seen["all_excluded"]["status"] == 1 and "3 excluded" in seen["all_excluded"]["message"]
 
 
+def test_ros_cell__the_executor_lists_the_faces_the_arm_cannot_take(probe):
+    _, seen = probe
+    check = seen["check"]
+    assert check["success"], check["message"]
+    faces = {(box, axis, side): why for box, axis, side, why in check["faces"]}
+    for box in range(3):   # on the table in the middle of the source area: the top in reach, the bottom not
+        assert (box, 2, 1) not in faces
+        assert "faces down" in faces[(box, 2, -1)]
+    assert len(faces) < 18
+    assert not seen["check_stale"]["success"] and "scene 7 asked, 1 held" in seen["check_stale"]["message"]
+
+
+def test_untakeable_axes__a_grasp_axis_is_excluded_only_when_neither_face_can_be_taken():
+    from tapnet_policy.nodes.orchestrator_node import untakeable_axes
+
+    assert untakeable_axes([4, 4, 4, 5], [2, 0, 0, 1], [-1, 1, -1, 1]) == {(4, 0)}
+
+
+def test_can_pick_any__a_new_container_helps_only_a_box_the_arm_can_still_pick_by_some_axis():
+    import numpy as np
+    from tapnet_interfaces.msg import SourceScene
+    from tapnet_perception.nodes.convert import detected_box
+    from tapnet_policy.nodes.orchestrator_node import can_pick_any
+
+    scene = SourceScene(boxes=[detected_box(i, (0.1, 0.1, 0.1), np.eye(4)) for i in (3, 8)])
+    every_axis_of_3 = {(3, 0), (3, 1), (3, 2)}
+    assert can_pick_any(scene, every_axis_of_3 | {(8, 0), (8, 2)})
+    assert not can_pick_any(scene, every_axis_of_3 | {(8, 0), (8, 1), (8, 2)})
+
+
 @pytest.mark.parametrize("case, status", [("stale", 2), ("unknown_box", 3), ("bad_size", 3), ("bad_pose", 3),
                                           ("unpaired_grasps", 3)])
 def test_ros_cell__malformed_or_stale_requests_get_an_error_status(probe, case, status):
@@ -154,19 +184,24 @@ def test_ros_cell__recorder_bag_is_readable_after_sigint(probe):
 
 
 def probe_main(out: str) -> None:
-    """Policy and recorder nodes beside a stand-in cell publishing a 3-box scene; ask, then SIGINT the recorder."""
+    """Policy, motion executor and recorder nodes beside a stand-in cell publishing a 3-box scene; ask, then
+    SIGINT the recorder."""
     import signal
 
     import numpy as np
     import rclpy
     from tapnet_interfaces.msg import CellState, SourceScene
-    from tapnet_interfaces.srv import GetNextPick
+    from sensor_msgs.msg import JointState
+    from tapnet_interfaces.srv import CheckGrasps, GetNextPick
     from tapnet_perception.nodes.convert import LATCHED, detected_box
+    from tapnet_sim.config import RobotConfig
+    from tapnet_sim.robot import JOINT_NAMES
 
     env = ros_support.ros_env()
     policy = subprocess.Popen([sys.executable, "-m", "tapnet_policy.nodes.policy_node"], env=env)
     recorder = subprocess.Popen([sys.executable, "-m", "tapnet_policy.nodes.recorder_node", "--ros-args", "-p",
                                  f"path:={out}/bag"], env=env)
+    motion = subprocess.Popen([sys.executable, "-m", "tapnet_motion.nodes.executor_node"], env=env)
     rclpy.init()
     node = rclpy.create_node("probe")
     try:
@@ -177,6 +212,8 @@ def probe_main(out: str) -> None:
             scene.boxes.append(detected_box(i, (0.12, 0.1, 0.08), pose))
         node.create_publisher(SourceScene, "source_scene", LATCHED).publish(scene)
         node.create_publisher(CellState, "cell_state", LATCHED).publish(CellState(status="running"))
+        joints = node.create_publisher(JointState, "joint_states", 10)
+        joints.publish(JointState(name=list(JOINT_NAMES), position=list(RobotConfig().home_q_rad)))
         client = node.create_client(GetNextPick, "get_next_pick")
         assert client.wait_for_service(timeout_sec=60)
         time.sleep(1.0)
@@ -189,7 +226,22 @@ def probe_main(out: str) -> None:
             return {"status": r.status, "message": r.message, "box_id": r.plan.box_id,
                     "slot_corner": [int(v) for v in r.plan.slot_corner], "grasp_axis": r.plan.grasp_axis}
 
-        seen = {"ok": ask(), "stale": ask(sequence=7), "unknown_box": ask(only_box_id=42),
+        check = node.create_client(CheckGrasps, "check_grasps")
+        assert check.wait_for_service(timeout_sec=60)
+
+        def faces_out_of_take(sequence):
+            for _ in range(100):  # until the executor holds the scene and a joint state
+                joints.publish(JointState(name=list(JOINT_NAMES), position=list(RobotConfig().home_q_rad)))
+                future = check.call_async(CheckGrasps.Request(scene_sequence=sequence))
+                rclpy.spin_until_future_complete(node, future, timeout_sec=20)
+                r = future.result()
+                if r.success or sequence != 1:
+                    break
+                time.sleep(0.1)
+            return {"success": r.success, "message": r.message,
+                    "faces": [[int(b), int(a), int(s), why] for b, a, s, why in zip(r.box_ids, r.axes, r.sides, r.reasons)]}
+
+        seen = {"check": faces_out_of_take(1), "check_stale": faces_out_of_take(7), "ok": ask(), "stale": ask(sequence=7), "unknown_box": ask(only_box_id=42),
                 "unpaired_grasps": ask(exclude_grasp_box_ids=[0, 1], exclude_grasp_axes=[2]),
                 # no box by its top: the cup takes one by a side face; box 2 not at all
                 "no_top_grasps": ask(exclude_box_ids=[2], exclude_grasp_box_ids=[0, 1], exclude_grasp_axes=[2, 2]),
@@ -222,8 +274,9 @@ def probe_main(out: str) -> None:
     finally:
         node.destroy_node()
         rclpy.shutdown()
-        policy.send_signal(signal.SIGINT)
-        policy.wait(timeout=20)
+        for process in (policy, motion):
+            process.send_signal(signal.SIGINT)
+            process.wait(timeout=20)
 
 
 if __name__ == "__main__" and sys.argv[1] == "probe":

@@ -124,6 +124,34 @@ def away_from(ob: Obstacle, point: np.ndarray) -> np.ndarray:
     return R @ (local - np.clip(local, -half, half))
 
 
+def cleared_of(ob: Obstacle, target: Obstacle, depth_m: float, gap_m: float) -> Obstacle:
+    """``ob`` cut back along one of its axes, by as little as that takes, to ``gap_m`` clear of ``target``;
+    ``ob`` itself where the two overlap by at most ``depth_m`` or the cut would leave nothing.
+
+    Two boxes cannot be in one place. Where perception puts a neighbour into the box to be picked (a hidden
+    extent guessed, a side cut short by an occluder, the picked box re-measured taller while held), the
+    neighbour's estimate is the wrong one, and kept it would stop every lift of the target where it starts.
+    Its face is known only to lie short of where it was seen, so it goes ``gap_m`` beyond the target's
+    (the planner's size margins, within which a neighbour would count as touching the target).
+    """
+    if box_contact(ob, target)[0] >= -depth_m:
+        return ob
+    half = np.asarray(ob.size_m, dtype=float) / 2.0
+    signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
+    corners = target.world_T_box[:3, 3] + (signs * (np.asarray(target.size_m) / 2.0)) @ target.world_T_box[:3, :3].T
+    local = (corners - ob.world_T_box[:3, 3]) @ ob.world_T_box[:3, :3]  # the target's corners in ob's frame
+    cuts = np.stack([half - local.min(axis=0), local.max(axis=0) + half]) + gap_m  # (2, 3): its + and - faces back
+    side, axis = np.unravel_index(np.argmin(cuts), cuts.shape)
+    cut = cuts[side, axis]
+    if cut >= 2.0 * half[axis]:
+        return ob
+    size = 2.0 * half
+    size[axis] -= cut
+    world_T_box = ob.world_T_box.copy()
+    world_T_box[:3, 3] -= (1.0 if side == 0 else -1.0) * cut / 2.0 * ob.world_T_box[:3, axis]
+    return Obstacle(ob.name, world_T_box, size)
+
+
 def top_view(ob: Obstacle) -> np.ndarray:
     """``(8, 2)`` horizontal positions of an obstacle's corners, whose convex hull is its top view."""
     signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)

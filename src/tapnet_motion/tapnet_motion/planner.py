@@ -49,7 +49,7 @@ from .collision import CollisionChecker, CollisionConfig, Obstacle, box_contact
 from .grasp import Grasp, GraspConfig, GraspFailure, place_tool_pose, placed_box_poses, plan_grasp
 from .kinematics import IkFailure, KinematicsConfig, Ur5eKinematics
 from .linear import line_midpoint, line_waypoints
-from .plan_scene import PlanScene, away_from, bottom_z, cup_side_trimmed
+from .plan_scene import PlanScene, away_from, bottom_z, cleared_of, cup_side_trimmed
 from .trajectory import SampledTrajectory, Segment, SegmentPlanner, TrajectoryConfig, sample
 
 
@@ -167,6 +167,16 @@ class PlanFailure:
     """The held box rising straight up met a box lying over the target. The held box's path up is the
     same for every grasp candidate (fixed on the TCP, whose line it is), so one candidate that meets the
     block proves the pick infeasible, whatever the others met first."""
+    motion: str = "pick"
+    """The motion of the chain where it failed (``approach`` ... ``retreat``; ``pick``, ``above the pick``,
+    ``place`` and ``above the slot`` for those key poses themselves; a grasp that does not exist fails at
+    ``pick``). Of several grasp candidates, the first that came past the pick names it, else the first."""
+
+    @property
+    def at_pick(self) -> bool:
+        """It failed before the box leaves the source, so it fails whatever slot it is sent to: another
+        container does not help it."""
+        return self.motion in PICK_MOTIONS
 
 
 class MotionPlanner:
@@ -192,27 +202,15 @@ class MotionPlanner:
         dropped before any collision check. Returns the first collision-free chain; on failure the reason
         is the first candidate's, with the number of others that failed too.
         """
-        target = next((b for b in boxes if b.id == box_id), None)
-        if target is None:
-            return PlanFailure(f"box {box_id} not in scene")
         q_start = np.asarray(q_start, dtype=float)
         if q_start.shape != (6,) or not self.kin.within_limits(q_start):
-            return PlanFailure(f"start configuration {np.round(q_start, 3).tolist()} is outside the joint limits")
-        grasp = plan_grasp(target.world_T_box, target.size_m, state, side, self.config.grasp)
-        if isinstance(grasp, GraspFailure):
-            return PlanFailure(f"no grasp: {grasp.reason}", infeasible=True)
-        margin = self.config.grasp.size_margin_m
-        others = [b for b in boxes if b.id != box_id]
-        scene = PlanScene(self._static + [Obstacle(f"box {b.id}", b.world_T_box, np.asarray(b.size_m) + margin)
-                                       for b in others],
-                       self._static + [Obstacle(f"box {b.id}", b.world_T_box, np.asarray(b.size_m)) for b in others],
-                       Obstacle(f"box {box_id}", target.world_T_box, grasp.size_m),
-                       Obstacle(f"box {box_id}", target.world_T_box, np.asarray(target.size_m, dtype=float)),
-                       cup_side_trimmed(f"box {box_id}", target.world_T_box, grasp, self.config.grasp),
-                       self.config.transfer_clearance_m + np.linalg.norm(grasp.size_m) / 2)
-        close = self.checker.touching(scene.target, scene.obstacles, self.config.line_tolerance_m)
-        touched = self.checker.touching(scene.target, [ob for ob in scene.obstacles if ob.name in close])
-        scene = replace(scene, near=close - touched - scene.over_target())
+            return PlanFailure(f"start configuration {np.round(q_start, 3).tolist()} is outside the joint limits",
+                               motion="approach")
+        taken = self._target_grasp(boxes, box_id, state, side)
+        if isinstance(taken, PlanFailure):
+            return taken
+        target, grasp = taken
+        scene = self._scene(boxes, target, grasp)
         leaving = self._leaving(scene, q_start)
         failures: list[PlanFailure] = []
         ik_failures: list[PlanFailure] = []
@@ -234,11 +232,75 @@ class MotionPlanner:
         blocks = [f for f in failures if f.movement_block]
         failures = blocks + [f for f in failures if not f.movement_block] or ik_failures
         if not failures:
-            reason = self.kin.ik(self.base_T_world @ grasp.world_T_tool, q_start).reason
-            return PlanFailure(f"no IK for the pick pose: {reason}", infeasible=True)
+            return self._no_pick_ik(grasp, q_start)
         others_failed = f"; {len(failures) - 1} other grasp candidates failed too" if len(failures) > 1 else ""
+        past_pick = next((f for f in failures if not f.at_pick), failures[0])
         return PlanFailure(failures[0].reason + others_failed, infeasible=infeasible or bool(blocks),
-                           movement_block=bool(blocks))
+                           movement_block=bool(blocks), motion=past_pick.motion)
+
+    def pick_failure(self, boxes: list[SceneBox], box_id: int, axis: int, side: int,
+                     q_start: np.ndarray) -> PlanFailure | None:
+        """Why the arm cannot even take box ``box_id`` by its face along local ``axis`` on ``side`` (+-1)
+        where it lies, or None when it can: a grasp of that face exists and, for one of the tool's turns, an
+        elbow-up IK branch puts the arm there free of the scene (``plan_pick_place``'s first test of a
+        candidate; the lift, the transfer and the place are not checked).
+
+        A face the arm cannot take is the same for every slot, so the cell asks this before it asks the
+        policy: a policy that knows only the boxes' geometry would otherwise choose grasps from beyond the
+        arm's reach (a face looking away from it at the far side of the source area) or into the walls
+        around the source one after another, each costing a plan.
+        """
+        taken = self._target_grasp(boxes, box_id, 2 * axis, side)  # a state with that axis vertical
+        if isinstance(taken, PlanFailure):
+            return taken
+        target, grasp = taken
+        scene, q_start = self._scene(boxes, target, grasp), np.asarray(q_start, dtype=float)
+        first = None
+        for yaw in GRASP_YAWS:
+            turned = _turned(grasp, yaw)
+            for q_pick in self._pick_branches(self.base_T_world @ turned.world_T_tool, q_start):
+                failure = self._check([], [_Motion("pick", q_pick, q_pick, False, False)], scene, turned, pose=True)
+                if failure is None:
+                    return None
+                first = first or failure
+        return self._no_pick_ik(grasp, q_start) if first is None else replace(first, infeasible=True)
+
+    def _target_grasp(self, boxes: list[SceneBox], box_id: int, state: int,
+                      side: int) -> "tuple[SceneBox, Grasp] | PlanFailure":
+        """Box ``box_id`` of ``boxes`` and its grasp for packing ``state`` by ``side``, or why there is none."""
+        target = next((b for b in boxes if b.id == box_id), None)
+        if target is None:
+            return PlanFailure(f"box {box_id} not in scene")
+        grasp = plan_grasp(target.world_T_box, target.size_m, state, side, self.config.grasp)
+        if isinstance(grasp, GraspFailure):
+            return PlanFailure(f"no grasp: {grasp.reason}", infeasible=True)
+        return target, grasp
+
+    def _no_pick_ik(self, grasp: Grasp, q_start: np.ndarray) -> PlanFailure:
+        """The failure of a grasp none of whose tool turns has an elbow-up IK branch at the pick."""
+        reason = self.kin.ik(self.base_T_world @ grasp.world_T_tool, q_start).reason
+        return PlanFailure(f"no IK for the pick pose: {reason}", infeasible=True)
+
+    def _scene(self, boxes: list[SceneBox], target: SceneBox, grasp: Grasp) -> "PlanScene":
+        """The obstacles around ``target`` taken by ``grasp``: the cell's and the other boxes at the size
+        margin (and at detected sizes), each cut back clear of the target beyond the margins where perception
+        put it more than ``slide_depth_m`` into it (``cleared_of``), with those the target nearly touches
+        marked near."""
+        margin = self.config.grasp.size_margin_m
+        name = f"box {target.id}"
+        target_detected = Obstacle(name, target.world_T_box, np.asarray(target.size_m, dtype=float))
+        gap = margin + self.config.line_tolerance_m
+        others = [cleared_of(Obstacle(f"box {b.id}", b.world_T_box, np.asarray(b.size_m, dtype=float)), target_detected,
+                             self.config.slide_depth_m, gap) for b in boxes if b.id != target.id]
+        scene = PlanScene(self._static + [Obstacle(ob.name, ob.world_T_box, ob.size_m + margin) for ob in others],
+                          self._static + others,
+                          Obstacle(name, target.world_T_box, grasp.size_m),
+                          target_detected,
+                          cup_side_trimmed(name, target.world_T_box, grasp, self.config.grasp),
+                          self.config.transfer_clearance_m + np.linalg.norm(grasp.size_m) / 2)
+        close = self.checker.touching(scene.target, scene.obstacles, self.config.line_tolerance_m)
+        touched = self.checker.touching(scene.target, [ob for ob in scene.obstacles if ob.name in close])
+        return replace(scene, near=close - touched - scene.over_target())
 
     def _pick_branches(self, base_T_pick: np.ndarray, q_start: np.ndarray) -> list[np.ndarray]:
         """Elbow-up IK solutions at the pick, one a branch, nearest the start first, at most ``ik_branches``."""
@@ -285,14 +347,16 @@ class MotionPlanner:
                     pick_tops[level] = _highest_ik(ik, keys.world_T_pick, lowest, keys.pick_z, q_pick)
             q_pick_top = pick_tops[level]
             if isinstance(q_pick_top, IkFailure):
-                return PlanFailure(f"no IK above the pick on branch {branch}: {q_pick_top.reason}")
+                return PlanFailure(f"no IK above the pick on branch {branch}: {q_pick_top.reason}", motion="raise")
             q_place = ik(world_T_place, q_pick_top)
             if isinstance(q_place, IkFailure):
-                failure = failure or PlanFailure(f"no IK for the place pose on branch {branch}: {q_place.reason}")
+                failure = failure or PlanFailure(f"no IK for the place pose on branch {branch}: {q_place.reason}",
+                                                 motion="place")
                 continue
             q_place_top = _first_ik(ik, world_T_place, (level,) + place_zs, q_place)
             if isinstance(q_place_top, IkFailure):
-                failure = failure or PlanFailure(f"no IK above the place on branch {branch}: {q_place_top.reason}")
+                failure = failure or PlanFailure(f"no IK above the place on branch {branch}: {q_place_top.reason}",
+                                                 motion="lower")
                 continue
             cost = float(np.abs(q_place_top - q_pick_top).sum())
             if best is None or cost < best[0]:
@@ -406,7 +470,8 @@ class MotionPlanner:
         if blocker is None:
             return failure
         return PlanFailure(f"{blocker} {relation} {scene.target.name} (movement block); the lift met "
-                           f"{failure.reason.removeprefix('collision of ')}", infeasible=True, movement_block=True)
+                           f"{failure.reason.removeprefix('collision of ')}", infeasible=True, movement_block=True,
+                           motion="lift")
 
     def _lift_or_escape(self, chain: list, scene: "PlanScene", grasp: Grasp, world_T_pick_top: np.ndarray,
                         picked_from: frozenset[str], over: frozenset[str]) -> PlanFailure | None:
@@ -422,7 +487,7 @@ class MotionPlanner:
         if overhang is not None:
             return PlanFailure(f"{overhang} lies over {scene.target.name} (movement block); the lift met "
                                f"{straight.reason.removeprefix('collision of ')} first", infeasible=True,
-                               movement_block=True)
+                               movement_block=True, motion="lift")
         hit = _held_box_hit(straight)  # a wall or neighbour closer than the margins and the line's tolerance
         beside = picked_from | ({hit} if hit else frozenset())
         sides = {ob.name: away_from(ob, scene.target.world_T_box[:3, 3])
@@ -578,7 +643,7 @@ class MotionPlanner:
         index = min(int(contact.fraction * len(motions)), len(motions) - 1)
         where = "at the pose" if pose else f"at {contact.fraction:.2f} of a motion"
         parts = f"{contact.parts[0]} with {contact.parts[1]}"
-        return index, PlanFailure(f"collision of {parts} {where} ({motions[index].name})")
+        return index, PlanFailure(f"collision of {parts} {where} ({motions[index].name})", motion=motions[index].name)
 
     def _add_lines(self, chain: list, scene: "PlanScene", lines: list, grasp: Grasp | None = None,
                    placed: Obstacle | None = None, ignored: frozenset[str] = frozenset(),
@@ -599,7 +664,7 @@ class MotionPlanner:
                 continue
             waypoints = line_waypoints(self.kin, q, base_T_goal, self.config.line_tolerance_m if slow else np.inf)
             if isinstance(waypoints, IkFailure):
-                return PlanFailure(f"no IK for {name} line: {waypoints.reason}")
+                return PlanFailure(f"no IK for {name} line: {waypoints.reason}", motion=name)
             for q_next in waypoints:
                 motions.append(_Motion(name, q, q_next, holding, slow))
                 depths.append(None if slow else 0)
@@ -640,6 +705,8 @@ RIM_CLEARANCE_M = 0.02
 """Fallback clearance of the held box over the container rim where the arm cannot reach the transfer
 clearance above a far slot, metres."""
 
+PICK_MOTIONS = frozenset({"approach", "descend", "pick", "above the pick", "lift", "raise"})
+"""The motions before the box leaves the source (``PlanFailure.at_pick``)."""
 GRASP_YAWS = (0.0, np.pi / 2, -np.pi / 2, np.pi)
 """Turns of the tool about the grasp axis tried in order: suction holds the same at any turn, and another
 turn puts the wrist elsewhere."""

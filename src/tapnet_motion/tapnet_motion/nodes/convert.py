@@ -64,6 +64,14 @@ def vacuum_parts(names: list[str], durations: list[float], t_s: np.ndarray) -> l
     return [(what, (t_s >= t0 - 1e-9) & (t_s <= t1 + 1e-9)) for what, t0, t1 in bounds]
 
 
+def back_out(names: list[str], durations: list[float], t_s: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(times from 0, positions)`` of a sampled chain's way to the grasp played backwards: from the grasp
+    dwell's start up the descent and back along the approach to where the chain began."""
+    t1 = (np.cumsum(durations) - np.asarray(durations))[names.index("grasp")]
+    mask = t_s <= t1 + 1e-9
+    return t1 - t_s[mask][::-1], q[mask][::-1]
+
+
 def phase_at(names: list[str], durations: list[float], t_s: float) -> str:
     """The phase the chain is in at time ``t_s`` from its start."""
     k = int(np.searchsorted(np.cumsum(durations), t_s, side="right"))

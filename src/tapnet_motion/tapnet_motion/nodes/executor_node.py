@@ -4,7 +4,8 @@
 ``source_scene`` from the arm's ``joint_states``, then runs it on the arm (``sim/execute_trajectory``) with the
 vacuum (``sim/suction``, std_srvs/SetBool) switched between the parts. ``mode: teleport`` asks the simulator
 to put the box at its planned resting pose (``sim/teleport_box``). Feedback names the phase; a cancel stops
-between trajectory pieces.
+between trajectory pieces. The ``check_grasps`` service (tapnet_interfaces/CheckGrasps) lists the faces of
+a scene's boxes the arm cannot take where they lie (``MotionPlanner.pick_failure``; none in teleport mode).
 """
 from __future__ import annotations
 
@@ -21,7 +22,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool
 from tapnet_interfaces.action import ExecutePickPlace, ExecuteTrajectory
 from tapnet_interfaces.msg import SourceScene
-from tapnet_interfaces.srv import TeleportBox
+from tapnet_interfaces.srv import CheckGrasps, TeleportBox
 
 from ..cell import CellLayout
 from ..planner import MotionPlanner, PlanFailure, PlannerConfig, SceneBox
@@ -86,6 +87,7 @@ class ExecutorNode(Node):
         self.teleport = self.create_client(TeleportBox, "sim/teleport_box", callback_group=group)
         self.server = ActionServer(self, ExecutePickPlace, "execute_pick_place", self.on_execute,
                                    cancel_callback=lambda _: CancelResponse.ACCEPT, callback_group=group)
+        self.create_service(CheckGrasps, "check_grasps", self.on_check_grasps, callback_group=group)
         self.get_logger().info(f"motion executor in {self.mode} mode")
 
     def on_scene(self, msg: SourceScene):
@@ -94,11 +96,35 @@ class ExecutorNode(Node):
     def on_joints(self, msg: JointState):
         self.q = np.array(msg.position, float)
 
+    def on_check_grasps(self, request, response):
+        scene, q = self.scene, self.q
+        if scene is None or scene.sequence != request.scene_sequence or q is None:
+            response.message = (f"scene {request.scene_sequence} asked, "
+                                f"{'none' if scene is None else scene.sequence} held"
+                                f"{'' if q is not None else ', no joint state yet'}")
+            return response
+        response.success = True
+        if self.mode == "teleport":
+            response.message = "teleport mode: the simulator takes any face"
+            return response
+        boxes = [SceneBox(b.id, convert.pose_to_matrix(b.pose), convert.vector(b.size)) for b in scene.boxes]
+        for box in boxes:
+            for axis in range(3):
+                for side in (1, -1):
+                    failure = self.planner.pick_failure(boxes, box.id, axis, side, q)
+                    if failure is not None:
+                        response.box_ids.append(box.id)
+                        response.axes.append(axis)
+                        response.sides.append(side)
+                        response.reasons.append(failure.reason)
+        response.message = f"{len(response.box_ids)} of {6 * len(boxes)} faces out of the arm's take"
+        return response
+
     def on_execute(self, goal_handle):
         result = ExecutePickPlace.Result()
         try:
             run = self.teleported if self.mode == "teleport" else self.planned
-            result.success, result.message, placed = run(goal_handle)
+            result.success, result.message, placed, result.failed_at_pick = run(goal_handle)
             if placed is not None:
                 result.placed_pose = convert.matrix_to_pose(placed)
         except Canceled as why:
@@ -118,12 +144,12 @@ class ExecutorNode(Node):
         reply = self.wait(self.teleport.call_async(request), "sim/teleport_box")
         self.feedback(goal_handle, "retreat", 1.0)
         placed = convert.pose_to_matrix(reply.placed_pose) if reply.success else None
-        return reply.success, "placed" if reply.success else f"teleport: {reply.message}", placed
+        return reply.success, "placed" if reply.success else f"teleport: {reply.message}", placed, not reply.success
 
     def planned(self, goal_handle):
         plan, scene, q = goal_handle.request.plan, self.scene, self.q
         if scene is None or q is None:
-            return False, "plan: no source scene or joint state received yet", None
+            return False, "plan: no source scene or joint state received yet", None, False
         # The box to move as the plan has it (its side and state refer to that pose: a re-measured box's
         # measured pose, whose axes need not be the perceived ones), its neighbours as perceived.
         target = SceneBox(plan.box_id, convert.pose_to_matrix(plan.box_pose), convert.vector(plan.box_size))
@@ -134,7 +160,7 @@ class ExecutorNode(Node):
         chain = self.planner.plan_pick_place(boxes, plan.box_id, plan.packing_state, plan.grasp_side, corner_m,
                                              extent_m, q)
         if isinstance(chain, PlanFailure):
-            return False, f"plan: {chain.reason}", None
+            return False, f"plan: {chain.reason}", None, chain.at_pick
         names = [seg.name for seg in chain.segments]
         durations = [seg.duration_s for seg in chain.segments]
         sampled = chain.sample(self.sample_hz)
@@ -145,25 +171,30 @@ class ExecutorNode(Node):
                                   float(t[0]), float(sampled.t_s[-1]))
             collisions += [f"{c} ({what})" for c in reply.collisions]
             if not reply.success:
-                return False, f"execution ({what}): {reply.message}", None
+                return False, f"execution ({what}): {reply.message}", None, False
             if what == "to grasp":
                 self.feedback(goal_handle, "grasp", float(t[-1] / sampled.t_s[-1]))
                 held = self.wait(self.suction.call_async(SetBool.Request(data=True)), "sim/suction")
-                if not held.success:
-                    return False, f"execution: suction did not hold the box ({held.message})", None
+                if not held.success:  # back the way it came: left at the grasp the arm stood in the pile, and
+                    # above it, in the source camera's view, it was perceived as a box
+                    times, q_back = convert.back_out(names, durations, sampled.t_s, sampled.q)
+                    self.run_part(goal_handle, convert.joint_trajectory(times, q_back), names, durations,
+                                  float(t[-1]), float(sampled.t_s[-1]), phase="retreat")
+                    return False, f"execution: suction did not hold the box ({held.message})", None, False
             elif what == "holding":
                 self.feedback(goal_handle, "release", float(t[-1] / sampled.t_s[-1]))
                 self.wait(self.suction.call_async(SetBool.Request(data=False)), "sim/suction")
         message = "placed" + (f" with {len(collisions)} contacts: {'; '.join(collisions[:3])}" if collisions else "")
-        return True, message, chain.world_T_box_placed
+        return True, message, chain.world_T_box_placed, False
 
-    def run_part(self, goal_handle, trajectory, names, durations, t0: float, total: float):
-        """Execute one part on the arm, turning its progress into phase feedback; raises Canceled."""
+    def run_part(self, goal_handle, trajectory, names, durations, t0: float, total: float, phase: str = ""):
+        """Execute one part on the arm, turning its progress into phase feedback (``phase``, else the chain's
+        phase at that time); raises Canceled."""
         duration = trajectory.points[-1].time_from_start.sec + trajectory.points[-1].time_from_start.nanosec * 1e-9
 
         def on_feedback(msg):
             t = t0 + msg.feedback.progress * duration
-            self.feedback(goal_handle, convert.phase_at(names, durations, t), t / total)
+            self.feedback(goal_handle, phase or convert.phase_at(names, durations, t), t / total)
 
         handle = self.wait(self.arm.send_goal_async(ExecuteTrajectory.Goal(trajectory=trajectory),
                                                     feedback_callback=on_feedback), "sim/execute_trajectory goal")

@@ -1,11 +1,15 @@
 """Cell orchestrator node: runs the episodes. Resets the scene, waits for the perceived scene, asks
 ``get_next_pick``, sends the plan to ``execute_pick_place``, records the placement in the latched
 ``cell_state``, re-perceives (``sim/capture``), opens a new container (``sim/swap_container``) when the policy
-finds no feasible placement in a multi setting, and stops when the source is empty or nothing more fits.
+finds no feasible placement in a multi setting, and stops when the source is empty, nothing more fits, or
+the arm can pick none of the boxes left (another container would not help them).
 
-A failed execution is reported and the policy is asked for another box (``exclude_box_ids``), a failed
-motion plan for another grasp (``exclude_grasp_box_ids``/``exclude_grasp_axes``: that box by another face,
-or another box); a policy that is down or restarting is waited for. With ``measure_held``, a chosen box
+Before the policy is asked about a scene, the motion executor says which faces of its boxes the arm cannot
+take where they lie (``check_grasps``: out of reach, the tool or arm in a wall or a neighbour), and the
+policy is asked for none of those grasps (``exclude_grasp_box_ids``/``exclude_grasp_axes``). A failed
+execution is reported and the policy is asked for another box (``exclude_box_ids``), a failed motion plan
+for another grasp (that box by another face, or another box); a policy that is down or restarting is
+waited for. With ``measure_held``, a chosen box
 with an uncertain extent is first shown held to the sim's measuring camera (``sim/present_held_box``, a
 shortcut for the executor lifting it there between pick and place), measured
 (``tapnet_perception.held_box``) and planned again with its measured size (``only_box_id``: as held, else
@@ -13,7 +17,7 @@ put back and grasped by any free face, ``any_grasp``); when the
 policy packs nothing, a box that its uncertain extent may have kept out is picked and measured
 (``tapnet_policy.held_measure``). Each finished episode prints one ``CELL_EVENT {json}`` line
 and writes ``<out_dir>/episode_<k>.png``; its ``phase_s`` says where the episode's wall time went (reset,
-perceive, ask, measure, execute, capture, render; seconds).
+perceive, check, ask, measure, execute, capture, render; seconds).
 """
 from __future__ import annotations
 
@@ -31,7 +35,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from tapnet_interfaces.action import ExecutePickPlace
 from tapnet_interfaces.msg import CellState, GroundTruth, PlacedBox, SourceScene
-from tapnet_interfaces.srv import Capture, GetNextPick, PresentHeldBox, ResetScene, SwapContainer
+from tapnet_interfaces.srv import Capture, CheckGrasps, GetNextPick, PresentHeldBox, ResetScene, SwapContainer
 from tapnet_perception.held_box import measure_held_box
 from tapnet_perception.nodes.convert import LATCHED, box_arrays, image_to_array, matrix_to_pose, pose_to_matrix, \
     set_vector, stamp_ns
@@ -59,6 +63,19 @@ def grasp_exclusions(grasps: set[tuple[int, int]]) -> dict:
     """GetNextPick request fields excluding ``grasps``, (box id, perceived local axis) pairs."""
     pairs = sorted(grasps)
     return {"exclude_grasp_box_ids": [box for box, _ in pairs], "exclude_grasp_axes": [axis for _, axis in pairs]}
+
+
+def untakeable_axes(box_ids, axes, sides) -> set[tuple[int, int]]:
+    """(box id, local axis) pairs of a CheckGrasps answer's faces (pairwise ``box_ids``, ``axes``,
+    ``sides``) whose both sides the arm cannot take: GetNextPick excludes a grasp by its axis, both faces."""
+    faces = {(int(box), int(axis), int(side)) for box, axis, side in zip(box_ids, axes, sides)}
+    return {(box, axis) for box, axis, side in faces if side == 1 and (box, axis, -1) in faces}
+
+
+def can_pick_any(scene: SourceScene, blocked: set[tuple[int, int]]) -> bool:
+    """Whether some box of ``scene`` has a grasp axis not ``blocked`` ((box id, local axis) pairs the arm
+    cannot take or failed to pick by): only such a box can gain from another container."""
+    return any((box.id, axis) not in blocked for box in scene.boxes for axis in range(3))
 
 
 def emit(kind: str, **fields) -> None:
@@ -90,6 +107,7 @@ class OrchestratorNode(Node):
         self.capture = self.create_client(Capture, "sim/capture")
         self.swap = self.create_client(SwapContainer, "sim/swap_container")
         self.present = self.create_client(PresentHeldBox, "sim/present_held_box")
+        self.check_grasps = self.create_client(CheckGrasps, "check_grasps")
         self.executor_client = ActionClient(self, ExecutePickPlace, "execute_pick_place")
         self.revision = 0
         self.phase_s: dict[str, float] = defaultdict(float)
@@ -169,6 +187,23 @@ class OrchestratorNode(Node):
                 return reply
             time.sleep(0.2)
 
+    def untakeable(self, scene: SourceScene) -> set[tuple[int, int]]:
+        """(box id, local axis) grasps of ``scene`` the arm cannot take (``check_grasps``), waiting until
+        the executor holds the scene; none (and a warning) if it does not answer within ``timeout_s``."""
+        deadline = time.monotonic() + self.timeout_s
+        while True:
+            try:
+                reply = self.call(self.check_grasps, CheckGrasps.Request(scene_sequence=scene.sequence), "check_grasps")
+            except TimeoutError:
+                reply = None
+            if reply is not None and reply.success:
+                return untakeable_axes(reply.box_ids, reply.axes, reply.sides)
+            if time.monotonic() > deadline:
+                self.get_logger().warn(f"check_grasps on scene {scene.sequence}: "
+                                       f"{reply.message if reply else 'no answer'}; asking for any grasp")
+                return set()
+            time.sleep(0.05)
+
     def measured_plan(self, sequence: int, box, world_T_tip_pick: np.ndarray, grasps: set[tuple[int, int]]):
         """(plan, "", False) for perceived ``box`` (a DetectedBox) measured as held by a tip at
         ``world_T_tip_pick``, by none of ``grasps`` (``ask``'s), or (None, why, box_refused): ``box_refused``
@@ -244,10 +279,10 @@ class OrchestratorNode(Node):
         goal = ExecutePickPlace.Goal(plan=plan)
         handle = self.wait(self.on_executor(self.executor_client.send_goal_async, goal), "goal reply")
         if not handle.accepted:
-            return False, "executor refused the goal"
+            return False, "executor refused the goal", False
         outcome = self.wait(self.on_executor(handle.get_result_async), "execute_pick_place",
                             time.monotonic() + 10 * self.timeout_s)
-        return outcome.result.success, outcome.result.message
+        return outcome.result.success, outcome.result.message, outcome.result.failed_at_pick
 
     # ---- episodes --------------------------------------------------------------------------------------
     def run(self) -> list[dict]:
@@ -288,6 +323,10 @@ class OrchestratorNode(Node):
         stamp, excluded, grasps, failures, records, retries = reset.stamp, set(), set(), [], [], 0
         max_attempts, max_plan_failures = 3 * len(truth.boxes), MAX_PLAN_FAILURES_PER_BOX * len(truth.boxes)
         attempts, plan_failures, status = 0, 0, "done"
+        # untaken: grasps the arm cannot take where the boxes lie (check_grasps); unpicked: grasps whose plan
+        # failed before the box left the source; grasps: those whose plan failed later. Perceived ids hold for
+        # one capture, so the last two are cleared with every capture
+        checked, untaken, unpicked, out_of_take = None, set(), set(), 0
         while True:
             with self.phase("perceive"):
                 scene = self.wait_latest("scene", stamp)
@@ -296,8 +335,13 @@ class OrchestratorNode(Node):
             if attempts >= max_attempts or plan_failures >= max_plan_failures:
                 status = f"stuck: {attempts} pick attempts, {plan_failures} grasps without a motion"
                 break
+            if scene.sequence != checked:
+                with self.phase("check"):
+                    checked, untaken = scene.sequence, self.untakeable(scene)
+                out_of_take += len(untaken)
+            avoided = grasps | untaken | unpicked
             with self.phase("ask"):
-                reply = self.ask(scene.sequence, excluded, grasps=grasps)
+                reply = self.ask(scene.sequence, excluded, grasps=avoided)
             if reply is None or reply.status in (Response.POLICY_ERROR, Response.STALE_SCENE, Response.INVALID_REQUEST):
                 failures.append(f"policy: {reply.message if reply else 'no answer'}")
                 retries += 1
@@ -308,27 +352,30 @@ class OrchestratorNode(Node):
                 continue
             plan = reply.plan
             if reply.status == Response.NO_FEASIBLE_PLACEMENT and self.measure_held:
-                plan, measure_failures = self.measure_uncertain(scene, excluded, grasps)
+                plan, measure_failures = self.measure_uncertain(scene, excluded, avoided)
                 failures += measure_failures
                 if plan is not None:
                     reply.status = Response.OK
             elif self.measure_held and any((chosen := self.perceived(scene, plan.box_id)).uncertain):
                 measured, why, box_refused = self.measured_plan(scene.sequence, chosen, pose_to_matrix(plan.pick_pose),
-                                                                grasps)
+                                                                avoided)
                 if measured is None:  # the box as measured fits nowhere, or this grasp could not show it
                     failures.append(why)
                     if box_refused:
                         excluded.add(plan.box_id)
                     else:
-                        grasps.add((plan.box_id, self.perceived_axis(scene, plan)))
+                        unpicked.add((plan.box_id, self.perceived_axis(scene, plan)))
                     continue
                 plan = measured
             if reply.status == Response.NO_FEASIBLE_PLACEMENT:
                 if (excluded or grasps) and retries < self.max_scene_retries:
-                    retries, excluded, grasps = retries + 1, set(), set()
+                    retries, excluded, grasps, unpicked = retries + 1, set(), set(), set()
                     stamp = self.capture_stamp()
                     continue
                 opened = any(r[0] == cell.open_container for r in records)
+                if self.target.multi and opened and not can_pick_any(scene, untaken | unpicked):
+                    status = f"stuck: the arm can pick none of the {len(scene.boxes)} boxes left"
+                    break
                 if self.target.multi and opened:
                     cell.open_container += 1
                     cell.containers_opened = cell.open_container + 1
@@ -337,12 +384,12 @@ class OrchestratorNode(Node):
                                   "sim/swap_container")
                     self.publish_cell(cell)
                     emit("container_opened", episode=k, container=cell.open_container)
-                    excluded, grasps, stamp = set(), set(), self.capture_stamp()
+                    excluded, grasps, unpicked, stamp = set(), set(), set(), self.capture_stamp()
                     continue
                 status = "done" if not self.target.multi else f"stuck: {reply.message}"
                 break
             with self.phase("execute"):
-                success, message = self.execute(plan)
+                success, message, at_pick = self.execute(plan)
             if message.startswith(PLAN_FAILED):
                 plan_failures += 1
             else:
@@ -356,17 +403,17 @@ class OrchestratorNode(Node):
                 self.publish_cell(cell)
                 emit("placed", episode=k, pick=len(records), box=plan.box_id, container=plan.container_index,
                      decision_ms=round(reply.decision_ms, 2))
-                excluded, grasps, retries = set(), set(), 0
+                excluded, grasps, unpicked, retries = set(), set(), set(), 0
             else:
                 failures.append(message)
                 emit("pick_failed", episode=k, box=plan.box_id, reason=message)
                 if message.startswith(PLAN_FAILED):  # that grasp cannot be planned; another may be
-                    grasps.add((plan.box_id, self.perceived_axis(scene, plan)))
+                    (unpicked if at_pick else grasps).add((plan.box_id, self.perceived_axis(scene, plan)))
                     continue
                 if message.startswith(TELEPORT_FAILED):
                     excluded.add(plan.box_id)
                     continue
-                excluded, grasps = set(), set()
+                excluded, grasps, unpicked = set(), set(), set()
             stamp = self.capture_stamp()
         cell.done, cell.status = True, status
         self.publish_cell(cell)
@@ -379,7 +426,8 @@ class OrchestratorNode(Node):
         locations = np.asarray(final_truth.location)
         result = episode.episode_result(records, locations, cell.containers_opened, self.container_size, true_units,
                                         self.target.multi)
-        result.update(episode=k, status=status, attempts=attempts, plan_failures=plan_failures, failures=failures,
+        result.update(episode=k, status=status, attempts=attempts, plan_failures=plan_failures,
+                      grasps_out_of_take=out_of_take, failures=failures,
                       packed_in_truth=int((locations >= 0).sum()), left_in_source=int((locations == -1).sum()),
                       dropped=int((locations == -2).sum()), wall_s=round(time.monotonic() - start, 2))
         if self.out_dir:
