@@ -1,12 +1,17 @@
-"""The collision check's broad phase: it may add candidates, it never drops a pair that touches."""
+"""The collision check: its broad phase may add candidates, never drops a pair that touches; its cell is the simulator's."""
 import coal
 import numpy as np
+import pybullet as p
 import pytest
 from scipy.spatial.transform import Rotation
 
 from tapnet_motion.broadphase import candidates
+from tapnet_motion.cell import CellLayout
 from tapnet_motion.collision import Obstacle
 from tapnet_motion.planner import MotionPlanner
+from tapnet_sim.cell import Cell
+from tapnet_sim.config import SimConfig
+from tapnet_sim.workspace import motion_layout_params
 
 
 @pytest.fixture(scope="module")
@@ -84,3 +89,17 @@ def test_check_path__held_box_beside_a_tilted_box_is_found_within_a_millimetre(c
     world_T_box[:3, 3] += world_T_held[:3, 0] * (0.05 + 0.1 / c + gap_m)
     contact = checker.check_line(q, q, [Obstacle("tilted", world_T_box, np.array([0.2, 0.2, 0.1]))], held)
     assert (contact.parts == ("held box", "tilted")) if hit else contact is None, contact
+
+
+def test_check_line__the_pedestal_reaches_the_base_as_the_simulators_does():
+    # a pick of a box close to the base (motion bench seed 3, scene 5): the forearm folded down past the
+    # base meets the pedestal's top edge; a pedestal 1 cm short let the plan press it in with 1 kN
+    folded = np.array([4.0722, -0.3845, 2.7123, -3.8987, -1.5708, 0.0])
+    config = SimConfig()
+    layout = CellLayout(**motion_layout_params(config))
+    contact = MotionPlanner(layout).checker.check_line(folded, folded, layout.obstacles())
+    assert contact is not None and contact.parts == ("forearm_link_0", "pedestal")
+    with Cell(config, prefer_egl=False) as cell:
+        cell.robot.reset(folded)
+        points = p.getClosestPoints(cell.robot.body, cell.scene.pedestal, 0.0, physicsClientId=cell.client)
+        assert "forearm_link" in {cell.robot.link_names[c[3]] for c in points}

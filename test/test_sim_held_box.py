@@ -1,5 +1,6 @@
 """The simulator's stand-in for holding a picked box over the measuring camera, measured by perception."""
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from tapnet_perception.held_box import measure_held_box
 from tapnet_perception.rgbd import RgbdFrame
@@ -42,3 +43,33 @@ def _top_face_centre(box) -> np.ndarray:
     """(3,) centre of the face of ``box`` (a BoxTruth) that looks most upward."""
     up = int(np.argmax(np.abs(box.world_T_box[2, :3])))
     return box.world_T_box[:3, 3] + box.world_T_box[:3, up] * np.sign(box.world_T_box[2, up]) * box.size_m[up] / 2
+
+
+def test_show_held_box__measured_sides_are_unbiased_so_they_round_to_their_grid_units():
+    # a bias of a millimetre put most measured sides over a whole 4 mm unit, planned a unit larger. The cup
+    # sits on the face perception saw, so the box hangs a degree or so off the tip's axis (as in the cell)
+    rng = np.random.default_rng(7)
+    errors = []
+    with Cell(prefer_egl=False) as cell:
+        camera = cell.cameras["held_box"]
+        for _ in range(12):
+            units = rng.integers(15, 75, 3)
+            box = cell.scene.spawn_box(units, _pose(0.0, -0.45, 0.751 + units[2] * 0.002))
+            tip = np.eye(4)
+            tip[:3, :3] = Rotation.from_rotvec(rng.normal(0.0, 0.02, 3)).as_matrix() @ np.diag([1.0, -1.0, -1.0])
+            tip[:3, 3] = cell.scene.world_T_box(box)[:3, 3] + [*rng.uniform(-0.02, 0.02, 2), units[2] * 0.002]
+            frame, world_T_tip = cell.show_held_box(box, tip)
+            measured = measure_held_box(RgbdFrame(frame.color, frame.depth, camera.K, camera.world_T_camera, -10.0),
+                                        world_T_tip)
+            true = np.append(sorted(units[:2] * 0.004, reverse=True), units[2] * 0.004)
+            errors.append(measured.size - true)
+            cell.scene.remove_last_box()
+    errors = 1e3 * np.array(errors)
+    assert np.abs(errors).max() < 1.5
+    assert np.all(np.abs(errors.mean(axis=0)) < 0.4), errors.mean(axis=0)
+
+
+def _pose(x, y, z) -> np.ndarray:
+    pose = np.eye(4)
+    pose[:3, 3] = (x, y, z)
+    return pose

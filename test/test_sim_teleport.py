@@ -66,3 +66,29 @@ def test_park__a_shipped_box_beyond_the_floor_stays_put_and_lets_the_scene_settl
         report = cell.scene.settle()
         assert report.settled and report.sim_time_s < 0.1
         np.testing.assert_allclose(cell.scene.world_T_box(box)[:3, 3], teleport.storage_pose(30)[:3, 3], atol=1e-6)
+
+
+def test_lowered__a_box_overlapping_a_neighbour_stops_on_its_top_and_nothing_flies():
+    with Cell(prefer_egl=False) as cell:
+        container = cell.scene.containers[0]
+        floor = container.world_T_grid[:3, 3]
+        x, y = floor[0] + 0.1, floor[1] + 0.1
+        resting = cell.scene.spawn_box(np.array([40, 40, 30]), box_pose(x, y, floor[2] + 0.06))  # 0.16 x 0.16 x 0.12
+        cell.scene.settle()
+        top = cell.scene.world_T_box(resting)[2, 3] + 0.06
+        moved = cell.scene.spawn_box(np.array([40, 40, 30]), box_pose(x, y + 0.5, floor[2] + 0.06))
+        body = cell.scene.box_bodies[moved]
+        # a millimetre into the neighbour: pushed aside, put where planned
+        slight = box_pose(x + 0.159, y, floor[2] + 0.061)
+        pose, met, depth = teleport.lowered(cell.client, body, slight)
+        np.testing.assert_allclose(pose, slight)
+        assert met == cell.scene.box_bodies[resting] and 0.0005 < depth < 0.0015
+        # 2 cm into it: stops where its bottom meets the neighbour's top (into it by at most the push)
+        deep = box_pose(x + 0.14, y, floor[2] + 0.061)
+        stopped, met, depth = teleport.lowered(cell.client, body, deep)
+        assert met == cell.scene.box_bodies[resting] and np.isclose(depth, 0.02, atol=0.001)
+        np.testing.assert_allclose(stopped[:2], deep[:2])
+        assert top - teleport.PLACE_PUSH_M - 0.001 <= stopped[2, 3] - 0.06 <= top
+        np.testing.assert_allclose(cell.scene.world_T_box(moved), stopped, atol=1e-6)
+        cell.scene.settle()
+        assert all(container.contains(cell.scene.world_T_box(i)[:3, 3]) for i in (resting, moved))

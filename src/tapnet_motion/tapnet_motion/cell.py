@@ -16,10 +16,6 @@ import numpy as np
 
 from .collision import Obstacle
 
-PEDESTAL_GAP_M = 0.01
-"""The pedestal obstacle stops this far below the robot base, which stands on it without colliding."""
-
-
 def translation(x: float, y: float, z: float) -> np.ndarray:
     """A 4x4 pose with identity rotation at ``(x, y, z)``."""
     T = np.eye(4)
@@ -78,14 +74,19 @@ class CellLayout:
         return self.container_min_corner[2] + self.container_size_m[2]
 
     def obstacles(self) -> list[Obstacle]:
-        """Table, pedestal, source walls, container floor and walls as oriented boxes."""
+        """Table, pedestal, source walls, container floor and walls as oriented boxes.
+
+        The pedestal reaches up to the robot base, as the simulator's does: the parts on the base stand on
+        it and are never checked against obstacles (``CollisionChecker.fixed_parts``), while a forearm
+        folded down past the base meets its top edge (a pedestal 1 cm short let a pick press the forearm
+        into it).
+        """
         z0, t, w = self.table_top_z_m, self.slab_thickness_m, self.wall_thickness_m
         (tx0, ty0), (tx1, ty1) = self.table_min_xy, self.table_max_xy
         base = np.asarray(self.world_T_base, dtype=float)[:3, 3]
         half = self.pedestal_side_m / 2.0
         out = [_box("table", (tx0, ty0, z0 - t), (tx1, ty1, z0)),
-               _box("pedestal", (base[0] - half, base[1] - half, z0), (base[0] + half, base[1] + half,
-                                                                       base[2] - PEDESTAL_GAP_M))]
+               _box("pedestal", (base[0] - half, base[1] - half, z0), (base[0] + half, base[1] + half, base[2]))]
         if self.source_wall_height_m > 0:
             (x0, y0), (x1, y1), sw, top = self.source_min_xy, self.source_max_xy, self.source_wall_m, \
                 z0 + self.source_wall_height_m

@@ -207,7 +207,12 @@ class OrchestratorNode(Node):
     def measured_plan(self, sequence: int, box, world_T_tip_pick: np.ndarray, grasps: set[tuple[int, int]]):
         """(plan, "", False) for perceived ``box`` (a DetectedBox) measured as held by a tip at
         ``world_T_tip_pick``, by none of ``grasps`` (``ask``'s), or (None, why, box_refused): ``box_refused``
-        when the measured box fits nowhere, else the tip's grasp failed (it could not be shown or measured)."""
+        when the measured box fits nowhere, else the tip's grasp failed (it could not be shown or measured).
+
+        A plan that places the box as held keeps the tip where the cup took it: the measured box's face
+        centre, where the policy puts the tip, lies under a neighbour when perception saw only the part of
+        the top beside that neighbour, and a cup sent there takes the neighbour (the teleport put such
+        neighbours, of another size, into slots planned for the measured box)."""
         box_id = box.id
         with self.phase("measure"):
             shown = self.call(self.present, PresentHeldBox.Request(tip_pose=matrix_to_pose(world_T_tip_pick)),
@@ -232,6 +237,8 @@ class OrchestratorNode(Node):
             with self.phase("ask"):
                 reply = self.ask(sequence, set(), request)
             if reply is not None and reply.status == Response.OK:
+                if not request.any_grasp:
+                    reply.plan.pick_pose = matrix_to_pose(world_T_tip_pick)
                 return reply.plan, "", False
         why = f"measure: box {box_id} measured {np.round(measured.size, 3).tolist()} m: " \
               f"{reply.message if reply else 'no answer'}"

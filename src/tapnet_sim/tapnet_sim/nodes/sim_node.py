@@ -212,7 +212,14 @@ class SimNode(LifecycleNode):
                                           pose_to_matrix(request.place_pose), truth[box_id].size_m,
                                           vector(request.size))
         body = scene.box_bodies[box_id]
-        p.resetBasePositionAndOrientation(body, *pose_from_matrix(target), physicsClientId=self.cell.client)
+        placed, met, depth = teleport.lowered(self.cell.client, body, target)
+        if depth > teleport.PLACE_PUSH_M:
+            offset_m = np.linalg.norm(truth[box_id].world_T_box[:3, 3] - world_T_perceived[:3, 3])
+            self.get_logger().info(f"box {box_id} at its planned pose overlaps {self.cell.name_of_body(met)} by "
+                                   f"{1e3 * depth:.1f} mm: put {1e3 * (placed[2, 3] - target[2, 3]):.1f} mm higher "
+                                   f"(true size {np.round(truth[box_id].size_m, 3).tolist()} m, planned "
+                                   f"{np.round(vector(request.size), 3).tolist()} m, true centre "
+                                   f"{1e3 * offset_m:.0f} mm from the perceived one)")
         p.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0], physicsClientId=self.cell.client)
         scene.settle()
         response.placed_pose = matrix_to_pose(scene.world_T_box(box_id))

@@ -21,6 +21,12 @@ bellows seals a little before or after where it was sent). Met earlier, it would
 CUP_LOOKOUT_M = 0.06
 """How far before the planned contact the cup's straight final approach starts (the motion planner's
 ``approach_distance_m``): what it meets there it would crash into; beyond the contact, the same distance."""
+PLACE_PUSH_M = 0.002
+"""A box lowered into a slot a little too tight for it pushes its neighbours aside by up to this much
+(light boxes slide, cardboard gives); one that overlaps something deeper stops higher (``lowered``)."""
+LOWER_FROM_M, LOWER_STEP_M, LOWER_RESOLUTION_M = 0.5, 0.005, 0.0005
+"""``lowered`` comes down from this far above the planned pose, in steps of this, and finds where the box
+first meets something to within the last (m)."""
 STORAGE_ORIGIN_M = np.array([4.0, 0.0, 0.3])
 """Where boxes of swapped-out containers are kept, far outside every camera's view (world, m)."""
 
@@ -53,6 +59,41 @@ def teleport_target(world_T_sim: np.ndarray, world_T_perceived: np.ndarray, worl
     planned_half_z = float(np.abs(world_T_perceived_placed[2, :3]) @ (np.asarray(perceived_size_m) / 2))
     target[2, 3] += true_half_z - planned_half_z + clearance_m
     return target
+
+
+def lowered(client: int, body: int, world_T_target: np.ndarray,
+            push_m: float = PLACE_PUSH_M) -> tuple[np.ndarray, int, float]:
+    """``(pose (4, 4), body, depth m)``: where box ``body``, lowered straight down onto ``world_T_target``,
+    stops, and the body it overlaps most at the target and by how much (-1 and 0 for none). It stops at the
+    target unless it overlaps something there deeper than ``push_m``; then at the lowest pose above it
+    where it does not yet (it meets a neighbour's top or a wall's rim first, as an arm lowering it would).
+
+    Put down overlapping a neighbour by centimetres (a box larger than perceived, or another box than the
+    one planned for), the physics engine pushes the two apart at once, and boxes flew out of the container
+    (11 in the 20 episodes of the perceived-box cell benchmark, some onto the floor metres away). Leaves
+    ``body`` at the pose returned.
+    """
+    def deepest(lift_m: float) -> tuple[int, float]:
+        pose = np.array(world_T_target, float)
+        pose[2, 3] += lift_m
+        p.resetBasePositionAndOrientation(body, *pose_from_matrix(pose), physicsClientId=client)
+        p.performCollisionDetection(physicsClientId=client)
+        contact = min(p.getContactPoints(bodyA=body, physicsClientId=client), key=lambda c: c[8], default=None)
+        return (contact[2], -contact[8]) if contact is not None and contact[8] < 0.0 else (-1, 0.0)
+
+    met, depth = deepest(0.0)
+    if depth <= push_m:
+        return np.array(world_T_target, float), met, depth
+    clear, lift = LOWER_FROM_M, LOWER_FROM_M
+    while lift > 0.0 and deepest(lift)[1] <= push_m:
+        clear, lift = lift, max(lift - LOWER_STEP_M, 0.0)
+    while clear - lift > LOWER_RESOLUTION_M:
+        middle = (clear + lift) / 2.0
+        clear, lift = (clear, middle) if deepest(middle)[1] > push_m else (middle, lift)
+    deepest(clear)
+    pose = np.array(world_T_target, float)
+    pose[2, 3] += clear
+    return pose, met, depth
 
 
 def storage_pose(slot: int) -> np.ndarray:
