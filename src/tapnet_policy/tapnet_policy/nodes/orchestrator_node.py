@@ -256,8 +256,12 @@ class OrchestratorNode(Node):
         return int(matching_axes(pose_to_matrix(plan.box_pose), world_T_perceived)[plan.grasp_axis])
 
     def measure_uncertain(self, scene: SourceScene, skip: set[int], grasps: set[tuple[int, int]]):
-        """(plan, failures) for the first box that its uncertain extent may have kept out and that, measured,
-        the policy can place by none of ``grasps``; (None, failures) when there is none."""
+        """(plan, failures) for the first box not in ``skip`` that its uncertain extent may have kept out and
+        that, measured, the policy can place by none of ``grasps``; (None, failures) when there is none.
+
+        The boxes measured and found to fit nowhere are not excluded from the scene: a box measured held does
+        not change size in a fresh capture, and excluded they made the episode capture and measure them all
+        again (up to ``max_scene_retries`` times) before each container opening."""
         ids, sizes_m, poses = box_arrays(scene.boxes)
         mb = [(e.src, e.dst) for e in scene.edges if e.kind == held_measure.MB]
         container_m = np.asarray(self.container_size, float) * self.metres_per_unit
@@ -270,7 +274,6 @@ class OrchestratorNode(Node):
             if plan is not None:
                 return plan, failures
             failures.append(why)
-            skip.add(box_id)
         return None, failures
 
     def on_executor(self, send, *args):
