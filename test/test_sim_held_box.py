@@ -6,6 +6,7 @@ from tapnet_perception.held_box import measure_held_box
 from tapnet_perception.rgbd import RgbdFrame
 from tapnet_sim.cell import Cell
 from tapnet_sim.config import SimConfig
+from tapnet_sim.frames import translation
 
 
 def test_show_held_box__perception_measures_the_true_extents_and_the_pile_stays_put():
@@ -54,7 +55,7 @@ def test_show_held_box__measured_sides_are_unbiased_so_they_round_to_their_grid_
         camera = cell.cameras["held_box"]
         for _ in range(12):
             units = rng.integers(15, 75, 3)
-            box = cell.scene.spawn_box(units, _pose(0.0, -0.45, 0.751 + units[2] * 0.002))
+            box = cell.scene.spawn_box(units, translation((0.0, -0.45, 0.751 + units[2] * 0.002)))
             tip = np.eye(4)
             tip[:3, :3] = Rotation.from_rotvec(rng.normal(0.0, 0.02, 3)).as_matrix() @ np.diag([1.0, -1.0, -1.0])
             tip[:3, 3] = cell.scene.world_T_box(box)[:3, 3] + [*rng.uniform(-0.02, 0.02, 2), units[2] * 0.002]
@@ -67,9 +68,3 @@ def test_show_held_box__measured_sides_are_unbiased_so_they_round_to_their_grid_
     errors = 1e3 * np.array(errors)
     assert np.abs(errors).max() < 1.5
     assert np.all(np.abs(errors.mean(axis=0)) < 0.4), errors.mean(axis=0)
-
-
-def _pose(x, y, z) -> np.ndarray:
-    pose = np.eye(4)
-    pose[:3, 3] = (x, y, z)
-    return pose

@@ -73,27 +73,28 @@ def lowered(client: int, body: int, world_T_target: np.ndarray,
     (11 in the 20 episodes of the perceived-box cell benchmark, some onto the floor metres away). Leaves
     ``body`` at the pose returned.
     """
-    def deepest(lift_m: float) -> tuple[int, float]:
+    def raised(lift_m: float) -> np.ndarray:
         pose = np.array(world_T_target, float)
         pose[2, 3] += lift_m
         p.resetBasePositionAndOrientation(body, *pose_from_matrix(pose), physicsClientId=client)
+        return pose
+
+    def deepest(lift_m: float) -> tuple[int, float]:
+        raised(lift_m)
         p.performCollisionDetection(physicsClientId=client)
         contact = min(p.getContactPoints(bodyA=body, physicsClientId=client), key=lambda c: c[8], default=None)
         return (contact[2], -contact[8]) if contact is not None and contact[8] < 0.0 else (-1, 0.0)
 
     met, depth = deepest(0.0)
     if depth <= push_m:
-        return np.array(world_T_target, float), met, depth
+        return raised(0.0), met, depth
     clear, lift = LOWER_FROM_M, LOWER_FROM_M
     while lift > 0.0 and deepest(lift)[1] <= push_m:
         clear, lift = lift, max(lift - LOWER_STEP_M, 0.0)
     while clear - lift > LOWER_RESOLUTION_M:
         middle = (clear + lift) / 2.0
         clear, lift = (clear, middle) if deepest(middle)[1] > push_m else (middle, lift)
-    deepest(clear)
-    pose = np.array(world_T_target, float)
-    pose[2, 3] += clear
-    return pose, met, depth
+    return raised(clear), met, depth
 
 
 def storage_pose(slot: int) -> np.ndarray:
