@@ -23,6 +23,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/PlacedBox.msg"
   "msg/CellState.msg"
   "msg/GroundTruth.msg"
+  "msg/MeasuredBoxes.msg"
   "srv/GetNextPick.srv"
   "srv/ResetScene.srv"
   "srv/Capture.srv"

@@ -12,17 +12,12 @@ boxes are worth measuring when the policy finds nothing to pack.
 from __future__ import annotations
 
 import numpy as np
+from tapnet_perception.measured_boxes import up_face
 
 from .decision import face_tool_pose
 
 MB = 0
 """PrecedenceEdge.MB: the edge's src lies on top of its dst."""
-
-
-def up_face(world_T_box: np.ndarray) -> tuple[int, int]:
-    """(local axis, side +-1) of the box face that looks most upward."""
-    axis = int(np.argmax(np.abs(world_T_box[2, :3])))
-    return axis, 1 if world_T_box[2, axis] > 0 else -1
 
 
 def top_tip_pose(world_T_box: np.ndarray, size_m) -> np.ndarray:

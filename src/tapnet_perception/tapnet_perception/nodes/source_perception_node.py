@@ -3,7 +3,10 @@ a latched ``SourceScene`` (boxes and precedence) and its MarkerArray out.
 
 Subscribes ``source_camera/{color,depth}/image_raw``, ``source_camera/camera_info`` (sensor-data QoS) and
 the latched ``source_camera/pose`` (world_T_camera, OpenCV frame: there is no tf2 wheel), or
-``sim/ground_truth`` when ``mode`` is ``truth``. Publishes ``source_scene`` and ``source_scene/markers``.
+``sim/ground_truth`` when ``mode`` is ``truth``; and the latched ``measured_boxes``, the boxes the cell
+measured held, which replace the detections showing their tops (``measured_boxes.with_measurements``; in
+rgbd mode: truth needs none). Publishes ``source_scene`` and ``source_scene/markers``; a new measurement
+republishes the last frame's scene with it.
 """
 from __future__ import annotations
 
@@ -13,9 +16,10 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
-from tapnet_interfaces.msg import GroundTruth, SourceScene
+from tapnet_interfaces.msg import GroundTruth, MeasuredBoxes, SourceScene
 from visualization_msgs.msg import MarkerArray
 
+from ..measured_boxes import with_measurements
 from ..oriented_precedence import OrientedPrecedenceConfig, extract_oriented_precedence
 from ..precedence import edges
 from ..rgbd import RgbdFrame
@@ -42,6 +46,9 @@ class SourcePerceptionNode(Node):
         camera_qos = image_qos(self.declare_parameter("image_qos", "sensor").value)
         self.frames: dict[str, dict[int, object]] = {"color": {}, "depth": {}, "info": {}}
         self.world_T_camera = None
+        self.measured = MeasuredBoxes()
+        self.last_frame = None
+        """(header, boxes) of the last camera frame, as detected: a new measurement is applied to it."""
         self.scene_pub = self.create_publisher(SourceScene, "source_scene", LATCHED)
         self.marker_pub = self.create_publisher(MarkerArray, "source_scene/markers", LATCHED)
         if self.mode == "truth":
@@ -53,6 +60,7 @@ class SourcePerceptionNode(Node):
             self.create_subscription(PoseStamped, "source_camera/pose", self.on_camera_pose, LATCHED)
         else:
             raise ValueError(f"parameter mode must be 'rgbd' or 'truth', got {self.mode!r}")
+        self.create_subscription(MeasuredBoxes, "measured_boxes", self.on_measured, LATCHED)
         self.get_logger().info(f"source perception in {self.mode} mode")
 
     def on_camera_pose(self, msg: PoseStamped):
@@ -72,8 +80,25 @@ class SourcePerceptionNode(Node):
         inside = over_area(result.boxes, self.area_min_xy, self.area_max_xy)
         self.get_logger().info(f"frame {stamp}: {result.status}, {len(result.boxes)} boxes, "
                                f"{len(result.boxes) - len(inside)} outside the source area")
-        boxes = [(i, b.size, b.world_T_box, b.uncertain) for i, b in enumerate(inside)]
-        self.publish_scene(depth.header, boxes)
+        self.last_frame = (depth.header, [(i, b.size, b.world_T_box, b.uncertain) for i, b in enumerate(inside)])
+        self.publish_scene(*self.measured_frame())
+
+    def on_measured(self, msg: MeasuredBoxes):
+        self.measured = msg
+        if self.mode == "rgbd" and self.last_frame is not None:
+            self.publish_scene(*self.measured_frame())
+
+    def measured_frame(self):
+        """(header, boxes) of the last frame with the measured boxes in place of the detections of their tops."""
+        header, boxes = self.last_frame
+        if not boxes or not self.measured.boxes:
+            return header, boxes
+        _, measured_sizes, measured_poses = box_arrays(self.measured.boxes)
+        sizes, poses, uncertain, source = with_measurements([b[1] for b in boxes], [b[2] for b in boxes],
+                                                            [b[3] for b in boxes], measured_sizes, measured_poses)
+        if np.any(source >= 0):
+            self.get_logger().info(f"{int(np.sum(source >= 0))} of {len(boxes)} boxes as measured held")
+        return header, [(b[0], s, T, tuple(u)) for b, s, T, u in zip(boxes, sizes, poses, uncertain)]
 
     def on_truth(self, msg: GroundTruth):
         ids, sizes, poses = box_arrays(msg.boxes)
@@ -84,7 +109,7 @@ class SourcePerceptionNode(Node):
     def publish_scene(self, header, boxes):
         """Publish the scene of ``(id, size (3,) m, world_T_box, uncertain (3,))`` with its precedence."""
         self.sequence += 1
-        scene = SourceScene(header=header, sequence=self.sequence)
+        scene = SourceScene(header=header, sequence=self.sequence, measurements_revision=self.measured.revision)
         scene.header.frame_id = "world"
         scene.boxes = [detected_box(i, size, pose, uncertain) for i, size, pose, uncertain in boxes]
         if boxes:

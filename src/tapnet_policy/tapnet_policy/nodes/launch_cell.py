@@ -51,6 +51,7 @@ SOAK_MAX_GROWTH_PCT = 10.0
 TOPICS = ["cell_state|tapnet_interfaces/msg/CellState|latched", "source_scene|tapnet_interfaces/msg/SourceScene|latched",
           "container_state|tapnet_interfaces/msg/ContainerState|latched",
           "sim/ground_truth|tapnet_interfaces/msg/GroundTruth|latched",
+          "measured_boxes|tapnet_interfaces/msg/MeasuredBoxes|latched",
           "source_scene/markers|visualization_msgs/msg/MarkerArray|latched",
           "container_state/markers|visualization_msgs/msg/MarkerArray|latched",
           "chosen_pick/markers|visualization_msgs/msg/MarkerArray|latched",

@@ -15,7 +15,10 @@ shortcut for the executor lifting it there between pick and place), measured
 (``tapnet_perception.held_box``) and planned again with its measured size (``only_box_id``: as held, else
 put back and grasped by any free face, ``any_grasp``); when the
 policy packs nothing, a box that its uncertain extent may have kept out is picked and measured
-(``tapnet_policy.held_measure``). Each finished episode prints one ``CELL_EVENT {json}`` line
+(``tapnet_policy.held_measure``). Every measurement is remembered with the box's pose and published
+(latched ``measured_boxes``), so that the boxes measured and left where they lie are perceived as measured
+from then on (``tapnet_perception.measured_boxes``); the orchestrator takes only scenes that include its
+latest measurements. Each finished episode prints one ``CELL_EVENT {json}`` line
 and writes ``<out_dir>/episode_<k>.png``; its ``phase_s`` says where the episode's wall time went (reset,
 perceive, check, ask, measure, execute, capture, render; seconds).
 """
@@ -34,11 +37,11 @@ from rclpy.action import ActionClient
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from tapnet_interfaces.action import ExecutePickPlace
-from tapnet_interfaces.msg import CellState, GroundTruth, PlacedBox, SourceScene
+from tapnet_interfaces.msg import CellState, GroundTruth, MeasuredBoxes, PlacedBox, SourceScene
 from tapnet_interfaces.srv import Capture, CheckGrasps, GetNextPick, PresentHeldBox, ResetScene, SwapContainer
 from tapnet_perception.held_box import measure_held_box
-from tapnet_perception.nodes.convert import LATCHED, box_arrays, image_to_array, matrix_to_pose, pose_to_matrix, \
-    set_vector, stamp_ns
+from tapnet_perception.nodes.convert import LATCHED, box_arrays, detected_box, image_to_array, matrix_to_pose, \
+    pose_to_matrix, set_vector, stamp_ns
 from tapnet_perception.rgbd import RgbdFrame
 
 from ..settings import Target
@@ -57,6 +60,11 @@ PLAN_FAILED, TELEPORT_FAILED = "plan:", "teleport:"
 motion planner found no motion for the plan's grasp (out of reach, the arm blocked at the pick, ...), so the
 box is asked for by another grasp and left out once every grasp failed; the teleport found no box where the
 plan's cup would meet one, so that box is left out."""
+
+
+SAME_BOX_M = 0.002
+"""A placed box's pose at the pick within this of a measured box's pose is that box (m): both are the one
+measured pose, through float32 messages."""
 
 
 def grasp_exclusions(grasps: set[tuple[int, int]]) -> dict:
@@ -102,6 +110,10 @@ class OrchestratorNode(Node):
         self.create_subscription(SourceScene, "source_scene", self.on_scene, LATCHED)
         self.create_subscription(GroundTruth, "sim/ground_truth", self.on_truth, LATCHED)
         self.cell_pub = self.create_publisher(CellState, "cell_state", LATCHED)
+        self.measured_pub = self.create_publisher(MeasuredBoxes, "measured_boxes", LATCHED)
+        self.measured = MeasuredBoxes()
+        """The boxes measured held this episode, where they lie; published before the next scene is taken."""
+        self.measured_changed = False
         self.policy = self.create_client(GetNextPick, "get_next_pick")
         self.reset = self.create_client(ResetScene, "sim/reset_scene")
         self.capture = self.create_client(Capture, "sim/capture")
@@ -150,18 +162,46 @@ class OrchestratorNode(Node):
             time.sleep(0.005)
         return future.result()
 
-    def wait_latest(self, attribute: str, stamp) -> object:
-        """The latest message of ``attribute`` stamped at or after ``stamp``; recaptures once on a timeout."""
+    def wait_latest(self, attribute: str, stamp, measurements_revision: int = 0) -> object:
+        """The latest message of ``attribute`` stamped at or after ``stamp`` (and, for a scene, with
+        ``measurements_revision`` or a later one applied); recaptures once on a timeout."""
         for _ in range(3):
             deadline = time.monotonic() + self.timeout_s / 3
             while time.monotonic() < deadline:
                 msg = getattr(self, attribute)
-                if msg is not None and stamp_ns(msg.header.stamp) >= stamp_ns(stamp):
+                if msg is not None and stamp_ns(msg.header.stamp) >= stamp_ns(stamp) and \
+                        getattr(msg, "measurements_revision", 0) >= measurements_revision:
                     return msg
                 time.sleep(0.01)
             self.get_logger().warn(f"no {attribute} after the capture: capturing again")
             stamp = self.capture_stamp()
         raise TimeoutError(f"no {attribute} arrived after three captures")
+
+    def latest_scene(self, stamp) -> SourceScene:
+        """The scene captured at or after ``stamp`` with every measurement made so far applied (publishing
+        the ones not yet published)."""
+        if self.measured_changed:
+            self.measured.revision += 1
+            self.measured.header.stamp = self.get_clock().now().to_msg()
+            self.measured_pub.publish(self.measured)
+            self.measured_changed = False
+        with self.phase("perceive"):
+            return self.wait_latest("scene", stamp, self.measured.revision)
+
+    def remember(self, size_m, pose) -> None:
+        """Remember a box measured held: ``size_m`` and its world ``pose`` where it lies."""
+        key = max((b.id for b in self.measured.boxes), default=-1) + 1
+        self.measured.boxes.append(detected_box(key, size_m, pose_to_matrix(pose)))
+        self.measured_changed = True
+
+    def forget_placed(self, plan) -> None:
+        """Forget the measurement of the box ``plan`` placed: its box pose at the pick is the measured one
+        (the plan was made from the measurement, or from a scene that applied it)."""
+        picked = pose_to_matrix(plan.box_pose)[:3, 3]
+        kept = [b for b in self.measured.boxes
+                if np.linalg.norm(pose_to_matrix(b.pose)[:3, 3] - picked) > SAME_BOX_M]
+        if len(kept) < len(self.measured.boxes):
+            self.measured.boxes, self.measured_changed = kept, True
 
     def publish_cell(self, state: CellState) -> None:
         self.revision += 1
@@ -231,6 +271,7 @@ class OrchestratorNode(Node):
         set_vector(request.measured_size, measured.size)
         request.measured_pose = matrix_to_pose(held_measure.picked_pose(world_T_tip_pick, world_T_tip_held,
                                                                          measured.world_T_box))
+        self.remember(measured.size, request.measured_pose)
         # Placed as held first; else put back and picked again by another free face (most boxes that fit a
         # part-filled container only fit it on their side).
         for request.any_grasp in (False, True):
@@ -322,6 +363,7 @@ class OrchestratorNode(Node):
         self.phase_s.clear()
         cell = CellState(episode=k, open_container=0, containers_opened=1, status="running")
         self.publish_cell(cell)
+        self.measured.boxes, self.measured_changed = [], True
         with self.phase("reset"):
             reset = self.call(self.reset, ResetScene.Request(episode=k, seed=self.seed * 100_003 + k,
                                                              box_count=self.box_count, generator=self.generator,
@@ -338,8 +380,7 @@ class OrchestratorNode(Node):
         # one capture, so the last two are cleared with every capture
         checked, untaken, unpicked, out_of_take = None, set(), set(), 0
         while True:
-            with self.phase("perceive"):
-                scene = self.wait_latest("scene", stamp)
+            scene = self.latest_scene(stamp)
             if not scene.boxes:
                 break
             if attempts >= max_attempts or plan_failures >= max_plan_failures:
@@ -411,6 +452,7 @@ class OrchestratorNode(Node):
                                                  corner=list(plan.slot_corner), extent=list(plan.slot_extent),
                                                  size=plan.box_size, pick_index=len(records) - 1))
                 self.publish_cell(cell)
+                self.forget_placed(plan)
                 emit("placed", episode=k, pick=len(records), box=plan.box_id, container=plan.container_index,
                      decision_ms=round(reply.decision_ms, 2))
                 excluded, grasps, unpicked, retries = set(), set(), set(), 0
