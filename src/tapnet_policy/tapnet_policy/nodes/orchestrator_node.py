@@ -24,6 +24,7 @@ perceive, check, ask, measure, execute, capture, render; seconds).
 """
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import threading
@@ -113,7 +114,9 @@ class OrchestratorNode(Node):
         self.measured_pub = self.create_publisher(MeasuredBoxes, "measured_boxes", LATCHED)
         self.measured = MeasuredBoxes()
         """The boxes measured held this episode, where they lie; published before the next scene is taken."""
-        self.measured_changed = False
+        self.measured_keys = itertools.count()
+        self.published_measured: tuple[int, ...] | None = None
+        """Ids of the measured boxes last published: a box measured and placed in one step changes nothing."""
         self.policy = self.create_client(GetNextPick, "get_next_pick")
         self.reset = self.create_client(ResetScene, "sim/reset_scene")
         self.capture = self.create_client(Capture, "sim/capture")
@@ -180,28 +183,25 @@ class OrchestratorNode(Node):
     def latest_scene(self, stamp) -> SourceScene:
         """The scene captured at or after ``stamp`` with every measurement made so far applied (publishing
         the ones not yet published)."""
-        if self.measured_changed:
+        keys = tuple(b.id for b in self.measured.boxes)
+        if keys != self.published_measured:
             self.measured.revision += 1
             self.measured.header.stamp = self.get_clock().now().to_msg()
             self.measured_pub.publish(self.measured)
-            self.measured_changed = False
+            self.published_measured = keys
         with self.phase("perceive"):
             return self.wait_latest("scene", stamp, self.measured.revision)
 
     def remember(self, size_m, pose) -> None:
         """Remember a box measured held: ``size_m`` and its world ``pose`` where it lies."""
-        key = max((b.id for b in self.measured.boxes), default=-1) + 1
-        self.measured.boxes.append(detected_box(key, size_m, pose_to_matrix(pose)))
-        self.measured_changed = True
+        self.measured.boxes.append(detected_box(next(self.measured_keys), size_m, pose_to_matrix(pose)))
 
     def forget_placed(self, plan) -> None:
         """Forget the measurement of the box ``plan`` placed: its box pose at the pick is the measured one
         (the plan was made from the measurement, or from a scene that applied it)."""
         picked = pose_to_matrix(plan.box_pose)[:3, 3]
-        kept = [b for b in self.measured.boxes
-                if np.linalg.norm(pose_to_matrix(b.pose)[:3, 3] - picked) > SAME_BOX_M]
-        if len(kept) < len(self.measured.boxes):
-            self.measured.boxes, self.measured_changed = kept, True
+        self.measured.boxes = [b for b in self.measured.boxes
+                               if np.linalg.norm(pose_to_matrix(b.pose)[:3, 3] - picked) > SAME_BOX_M]
 
     def publish_cell(self, state: CellState) -> None:
         self.revision += 1
@@ -363,7 +363,7 @@ class OrchestratorNode(Node):
         self.phase_s.clear()
         cell = CellState(episode=k, open_container=0, containers_opened=1, status="running")
         self.publish_cell(cell)
-        self.measured.boxes, self.measured_changed = [], True
+        self.measured.boxes = []
         with self.phase("reset"):
             reset = self.call(self.reset, ResetScene.Request(episode=k, seed=self.seed * 100_003 + k,
                                                              box_count=self.box_count, generator=self.generator,
