@@ -40,6 +40,8 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     parser.add_argument("--motion", choices=("plan", "teleport"), default="teleport")
     parser.add_argument("--measure-held", action=argparse.BooleanOptionalAction, default=True,
                         help="re-measure a picked box with an uncertain extent before placing it")
+    parser.add_argument("--measure-free", action=argparse.BooleanOptionalAction, default=False,
+                        help="with --measure-held, also measure every free box with an uncertain extent before deciding")
     parser.add_argument("--timeout", type=float, default=7200.0, help="per policy, seconds")
     return parser.parse_args(argv)
 
@@ -82,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     summary = {"modes": {"perception": args.perception, "motion": args.motion, "measure_held": args.measure_held,
-                         "target": args.target,
+                         "measure_free": args.measure_free, "target": args.target,
                          "boxes": args.boxes, "episodes": args.episodes, "seed": args.seed}, "policies": {}}
     code = 0
     for spec in args.policies:
@@ -91,7 +93,8 @@ def run(args: argparse.Namespace) -> int:
             ["--episodes", str(args.episodes), "--seed", str(args.seed), "--boxes", str(args.boxes),
              "--target", args.target, "--policy", spec, "--perception", args.perception, "--motion", args.motion,
              "--no-bag-images", "--timeout", str(args.timeout), "--out", str(folder),
-             "--measure-held" if args.measure_held else "--no-measure-held"])
+             "--measure-held" if args.measure_held else "--no-measure-held",
+             "--measure-free" if args.measure_free else "--no-measure-free"])
         code |= launch_cell.run(cell_args)
         summary["policies"][spec] = policy_summary(json.loads((folder / "summary.json").read_text()))
         (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")

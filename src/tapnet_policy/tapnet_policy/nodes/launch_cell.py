@@ -101,6 +101,8 @@ def parse_args(argv) -> argparse.Namespace:
     parser.add_argument("--fault", default="", help="kill-policy@P: SIGKILL the policy node after P placements")
     parser.add_argument("--measure-held", action=argparse.BooleanOptionalAction, default=True,
                         help="re-measure a picked box with an uncertain extent before placing it")
+    parser.add_argument("--measure-free", action=argparse.BooleanOptionalAction, default=False,
+                        help="with --measure-held, also measure every free box with an uncertain extent before deciding")
     parser.add_argument("--bag-images", action=argparse.BooleanOptionalAction, default=True,
                         help="record the camera images in the bag")
     parser.add_argument("--params", default=str(REPO_CONFIG), help="ROS parameter file of all nodes")
@@ -212,7 +214,8 @@ def run(args) -> int:
     kill_at = int(args.fault.split("@")[1]) if args.fault.startswith("kill-policy@") else None
     orchestrator_params = {"episodes": episodes, "seed": args.seed, "box_count": args.boxes, "generator": args.generator,
                            "stacked": args.layout == "stacked", "target": args.target, "out_dir": str(out),
-                           "measure_held": args.measure_held, "recorded_events": ",".join(EVENT_TOPICS)}
+                           "measure_held": args.measure_held, "measure_free": args.measure_free,
+                           "recorded_events": ",".join(EVENT_TOPICS)}
     start = time.monotonic()
     orchestrator = subprocess.Popen(graph.argv(ORCHESTRATOR, orchestrator_params), stdout=subprocess.PIPE,
                                     stderr=open(out / "logs" / "cell_orchestrator.log", "a"), text=True,
@@ -265,7 +268,7 @@ def run(args) -> int:
     summary = {"episodes": results, "C_mean": mean_of(results, "C"), "N_t_mean": mean_of(results, "N_t"),
                "delta_N_t_mean": mean_of(results, "delta_N_t"),
                "modes": {"perception": args.perception, "motion": args.motion, "policy": args.policy,
-                         "measure_held": args.measure_held,
+                         "measure_held": args.measure_held, "measure_free": args.measure_free,
                          "target": args.target, "generator": args.generator, "layout": args.layout, "boxes": args.boxes},
                "seed": args.seed, "restarts": graph.restarts,
                "crashes": {n: r - (injected if n == "policy" else 0) for n, r in graph.restarts.items()},

@@ -41,6 +41,7 @@ from tapnet_interfaces.action import ExecutePickPlace
 from tapnet_interfaces.msg import CellState, GroundTruth, MeasuredBoxes, PlacedBox, SourceScene
 from tapnet_interfaces.srv import Capture, CheckGrasps, GetNextPick, PresentHeldBox, ResetScene, SwapContainer
 from tapnet_perception.held_box import measure_held_box
+from tapnet_perception.measured_boxes import up_face
 from tapnet_perception.nodes.convert import LATCHED, box_arrays, detected_box, image_to_array, matrix_to_pose, \
     pose_to_matrix, set_vector, stamp_ns
 from tapnet_perception.rgbd import RgbdFrame
@@ -105,6 +106,9 @@ class OrchestratorNode(Node):
         self.timeout_s = param("timeout_s", 60.0)
         self.max_scene_retries = param("max_scene_retries", 2)
         self.measure_held = param("measure_held", False)
+        self.measure_free_boxes = param("measure_free", False)
+        self.measured_tips: set[tuple[float, ...]] = set()
+        """Tip positions (to the cm) that ``measure_free`` measured from this episode."""
         self.recorded_events = [t for t in param("recorded_events", "").split(",") if t]
         self.scene: SourceScene | None = None
         self.truth: GroundTruth | None = None
@@ -254,24 +258,12 @@ class OrchestratorNode(Node):
         the top beside that neighbour, and a cup sent there takes the neighbour (the teleport put such
         neighbours, of another size, into slots planned for the measured box)."""
         box_id = box.id
-        with self.phase("measure"):
-            shown = self.call(self.present, PresentHeldBox.Request(tip_pose=matrix_to_pose(world_T_tip_pick)),
-                              "sim/present_held_box")
-            if not shown.success:
-                return None, f"measure: {shown.message}", False
-            camera_T = pose_to_matrix(shown.camera_pose)
-            frame = RgbdFrame(color=image_to_array(shown.color), depth=image_to_array(shown.depth),
-                              K=np.asarray(shown.camera_info.k, float).reshape(3, 3), world_T_camera=camera_T,
-                              support_z=float(camera_T[2, 3]) - 1.0)  # held boxes rest on nothing
-            world_T_tip_held = pose_to_matrix(shown.held_tip_pose)
-            measured = measure_held_box(frame, world_T_tip_held)
-        if measured.status != "ok":
-            return None, f"measure: box {box_id} held: {measured.status}", False
+        measured_size, measured_pose, why = self.measure(box_id, world_T_tip_pick)
+        if measured_size is None:
+            return None, why, False
         request = GetNextPick.Request(scene_sequence=sequence, only_box_id=box_id, **grasp_exclusions(grasps))
-        set_vector(request.measured_size, measured.size)
-        request.measured_pose = matrix_to_pose(held_measure.picked_pose(world_T_tip_pick, world_T_tip_held,
-                                                                         measured.world_T_box))
-        self.remember(measured.size, request.measured_pose)
+        set_vector(request.measured_size, measured_size)
+        request.measured_pose = matrix_to_pose(measured_pose)
         # Placed as held first; else put back and picked again by another free face (most boxes that fit a
         # part-filled container only fit it on their side).
         for request.any_grasp in (False, True):
@@ -284,6 +276,52 @@ class OrchestratorNode(Node):
         why = f"measure: box {box_id} measured {np.round(measured.size, 3).tolist()} m: " \
               f"{reply.message if reply else 'no answer'}"
         return None, why, True
+
+    def measure(self, box_id: int, world_T_tip_pick: np.ndarray):
+        """(size (3,) m, world_T_box where it lies, "") of perceived box ``box_id`` picked by a tip at
+        ``world_T_tip_pick`` and measured held, remembered (``measured_boxes``); (None, None, why) when it
+        could not be shown or measured."""
+        with self.phase("measure"):
+            shown = self.call(self.present, PresentHeldBox.Request(tip_pose=matrix_to_pose(world_T_tip_pick)),
+                              "sim/present_held_box")
+            if not shown.success:
+                return None, None, f"measure: {shown.message}"
+            camera_T = pose_to_matrix(shown.camera_pose)
+            frame = RgbdFrame(color=image_to_array(shown.color), depth=image_to_array(shown.depth),
+                              K=np.asarray(shown.camera_info.k, float).reshape(3, 3), world_T_camera=camera_T,
+                              support_z=float(camera_T[2, 3]) - 1.0)  # held boxes rest on nothing
+            world_T_tip_held = pose_to_matrix(shown.held_tip_pose)
+            measured = measure_held_box(frame, world_T_tip_held)
+        if measured.status != "ok":
+            return None, None, f"measure: box {box_id} held: {measured.status}"
+        world_T_box = held_measure.picked_pose(world_T_tip_pick, world_T_tip_held, measured.world_T_box)
+        self.remember(measured.size, matrix_to_pose(world_T_box))
+        return measured.size, world_T_box, ""
+
+    def measure_free(self, scene: SourceScene, avoided: set[tuple[int, int]]) -> list[str]:
+        """Measure held every box of ``scene`` that nothing lies on and whose extent is uncertain (and could
+        fit), by its top, unless that grasp is ``avoided`` or was measured from before this episode (a
+        measurement that perception could not match to the box's detection is not repeated); the failures.
+
+        Then the policy ranks, and a search's rollouts pack, every box it may choose by its measured size:
+        the chosen box alone measured, the others' guessed extents steer the choice (in the cell a search at
+        the container openings gained 0.03 C with true boxes, nothing with perceived ones)."""
+        ids, sizes_m, poses = box_arrays(scene.boxes)
+        mb = [(e.src, e.dst) for e in scene.edges if e.kind == held_measure.MB]
+        container_m = np.asarray(self.container_size, float) * self.metres_per_unit
+        failures = []
+        for box_id in held_measure.worth_measuring(ids, sizes_m, poses, [b.uncertain for b in scene.boxes], mb,
+                                                  container_m, set()):
+            index = int(np.flatnonzero(ids == box_id)[0])
+            tip = held_measure.top_tip_pose(poses[index], sizes_m[index])
+            where = tuple(np.round(tip[:3, 3], 2))
+            if (box_id, up_face(poses[index])[0]) in avoided or where in self.measured_tips:
+                continue
+            self.measured_tips.add(where)
+            _, _, why = self.measure(int(box_id), tip)
+            if why:
+                failures.append(why)
+        return failures
 
     @staticmethod
     def perceived(scene: SourceScene, box_id: int):
@@ -363,7 +401,7 @@ class OrchestratorNode(Node):
         self.phase_s.clear()
         cell = CellState(episode=k, open_container=0, containers_opened=1, status="running")
         self.publish_cell(cell)
-        self.measured.boxes = []
+        self.measured.boxes, self.measured_tips = [], set()
         with self.phase("reset"):
             reset = self.call(self.reset, ResetScene.Request(episode=k, seed=self.seed * 100_003 + k,
                                                              box_count=self.box_count, generator=self.generator,
@@ -391,6 +429,11 @@ class OrchestratorNode(Node):
                     checked, untaken = scene.sequence, self.untakeable(scene)
                 out_of_take += len(untaken)
             avoided = grasps | untaken | unpicked
+            if self.measure_held and self.measure_free_boxes:
+                before = len(self.measured.boxes)
+                failures += self.measure_free(scene, avoided)
+                if len(self.measured.boxes) > before:
+                    continue  # take the scene again with the measurements
             with self.phase("ask"):
                 reply = self.ask(scene.sequence, excluded, grasps=avoided)
             if reply is None or reply.status in (Response.POLICY_ERROR, Response.STALE_SCENE, Response.INVALID_REQUEST):
