@@ -273,7 +273,7 @@ class OrchestratorNode(Node):
                 if not request.any_grasp:
                     reply.plan.pick_pose = matrix_to_pose(world_T_tip_pick)
                 return reply.plan, "", False
-        why = f"measure: box {box_id} measured {np.round(measured.size, 3).tolist()} m: " \
+        why = f"measure: box {box_id} measured {np.round(measured_size, 3).tolist()} m: " \
               f"{reply.message if reply else 'no answer'}"
         return None, why, True
 
