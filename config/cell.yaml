@@ -59,7 +59,7 @@ cell_orchestrator:
     timeout_s: 60.0
     max_scene_retries: 2
     measure_held: true       # re-measure a picked box with an uncertain extent before placing it (paper 3.1)
-    measure_free: false      # with measure_held, also measure every free box with an uncertain extent before deciding
+    measure_free: true       # with measure_held, also measure every free box with an uncertain extent before deciding
     recorded_events: "chosen_pick/markers"  # start once a recorder subscribes to these (comma-separated; "" for none)
 recorder:
   ros__parameters:

@@ -11,6 +11,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -344,19 +345,51 @@ def test_tapnet_cell__sigint_stops_every_node_and_keeps_the_finished_episodes(tm
 
 def test_ros_cell__rgbd_episode_remeasures_held_boxes_and_packs_what_it_planned(tmp_path):
     """RGBD perception: picked boxes with an uncertain extent are measured held before they are placed,
-    so the planned volumes are the true ones (give or take rounding up to whole grid units)."""
+    so the planned volumes are the true ones (give or take rounding up to whole grid units); with
+    ``--measure-free`` every free box is measured before the policy decides, and those left in the source
+    are perceived as measured from then on."""
     ros_support.require_ros_graph()
     done = ros_support.run_in_loopback(
         [sys.executable, "-m", "tapnet_policy.nodes.launch_cell", "--episodes", "1", "--boxes", "6", "--seed", "1",
-         "--perception", "rgbd", "--motion", "teleport", "--out", str(tmp_path), "--timeout", "200"],
+         "--perception", "rgbd", "--motion", "teleport", "--measure-free", "--out", str(tmp_path), "--timeout", "200"],
         timeout_s=240, ROS_LOG_DIR=str(tmp_path / "ros_log"))
     assert done.returncode == 0, f"{done.stdout[-3000:]}\n{done.stderr[-3000:]}"
     summary = json.loads((tmp_path / "summary.json").read_text())
     episode = summary["episodes"][0]
-    assert summary["modes"]["measure_held"] is True
+    assert summary["modes"]["measure_held"] is True and summary["modes"]["measure_free"] is True
     assert episode["phase_s"].get("measure", 0.0) > 0.0
     assert episode["packed"] == episode["packed_in_truth"] == episode["total"] - episode["dropped"] >= 5
     assert 0.0 < episode["C"] <= episode["C_planned"] < episode["C"] + 0.03
+    # boxes measured held and left in the source come back in later scenes as measured, certain
+    as_measured = [box for scene, measured in scenes_with_measurements(tmp_path / "bag") for box in scene.boxes
+                   if not any(box.uncertain) and any(same_box(box, m) for m in measured)]
+    assert len(as_measured) >= 3
+
+
+def scenes_with_measurements(bag: Path):
+    """(SourceScene, the MeasuredBoxes boxes of the revision it applied) of every scene in ``bag``."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+
+    store, revisions, pairs = get_typestore(Stores.ROS2_JAZZY), {0: []}, []
+    with Reader(bag) as reader:
+        for c in reader.connections:
+            store.register(get_types_from_msg(c.msgdef.data, c.msgtype))
+        wanted = [c for c in reader.connections if c.topic in ("measured_boxes", "source_scene")]
+        for connection, _, raw in reader.messages(wanted):
+            msg = store.deserialize_cdr(raw, connection.msgtype)
+            if connection.topic == "measured_boxes":
+                revisions[msg.revision] = list(msg.boxes)
+            else:
+                pairs.append((msg, revisions[msg.measurements_revision]))
+    return pairs
+
+
+def same_box(a, b) -> bool:
+    """Whether two DetectedBox messages (rosbags) have the same size and position."""
+    fields = lambda box: [box.size.x, box.size.y, box.size.z, box.pose.position.x, box.pose.position.y,  # noqa: E731
+                          box.pose.position.z]
+    return bool(np.allclose(fields(a), fields(b), atol=1e-6))
 
 
 def test_tapnet_cell__refuses_an_unknown_policy_before_starting_anything(tmp_path, capsys):

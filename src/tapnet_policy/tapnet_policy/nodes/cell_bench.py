@@ -40,7 +40,7 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     parser.add_argument("--motion", choices=("plan", "teleport"), default="teleport")
     parser.add_argument("--measure-held", action=argparse.BooleanOptionalAction, default=True,
                         help="re-measure a picked box with an uncertain extent before placing it")
-    parser.add_argument("--measure-free", action=argparse.BooleanOptionalAction, default=False,
+    parser.add_argument("--measure-free", action=argparse.BooleanOptionalAction, default=True,
                         help="with --measure-held, also measure every free box with an uncertain extent before deciding")
     parser.add_argument("--timeout", type=float, default=7200.0, help="per policy, seconds")
     return parser.parse_args(argv)

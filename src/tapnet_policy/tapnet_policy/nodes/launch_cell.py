@@ -101,7 +101,7 @@ def parse_args(argv) -> argparse.Namespace:
     parser.add_argument("--fault", default="", help="kill-policy@P: SIGKILL the policy node after P placements")
     parser.add_argument("--measure-held", action=argparse.BooleanOptionalAction, default=True,
                         help="re-measure a picked box with an uncertain extent before placing it")
-    parser.add_argument("--measure-free", action=argparse.BooleanOptionalAction, default=False,
+    parser.add_argument("--measure-free", action=argparse.BooleanOptionalAction, default=True,
                         help="with --measure-held, also measure every free box with an uncertain extent before deciding")
     parser.add_argument("--bag-images", action=argparse.BooleanOptionalAction, default=True,
                         help="record the camera images in the bag")

@@ -106,7 +106,7 @@ class OrchestratorNode(Node):
         self.timeout_s = param("timeout_s", 60.0)
         self.max_scene_retries = param("max_scene_retries", 2)
         self.measure_held = param("measure_held", False)
-        self.measure_free_boxes = param("measure_free", False)
+        self.measure_free_boxes = param("measure_free", True)
         self.measured_tips: set[tuple[float, ...]] = set()
         """Tip positions (to the cm) that ``measure_free`` measured from this episode."""
         self.recorded_events = [t for t in param("recorded_events", "").split(",") if t]
