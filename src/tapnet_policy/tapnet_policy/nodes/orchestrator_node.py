@@ -200,9 +200,11 @@ class OrchestratorNode(Node):
         """Remember a box measured held: ``size_m`` and its world ``pose`` where it lies."""
         self.measured.boxes.append(detected_box(next(self.measured_keys), size_m, pose_to_matrix(pose)))
 
-    def forget_placed(self, plan) -> None:
-        """Forget the measurement of the box ``plan`` placed: its box pose at the pick is the measured one
-        (the plan was made from the measurement, or from a scene that applied it)."""
+    def forget(self, plan) -> None:
+        """Forget the measurement of the box ``plan`` took (its box pose at the pick is the measured one: the
+        plan was made from the measurement, or from a scene that applied it). Placed, the box left the
+        source; its execution failed, the box may not lie where it was measured, and perceived afresh it is
+        not sent for again to a pose that is no longer true."""
         picked = pose_to_matrix(plan.box_pose)[:3, 3]
         self.measured.boxes = [b for b in self.measured.boxes
                                if np.linalg.norm(pose_to_matrix(b.pose)[:3, 3] - picked) > SAME_BOX_M]
@@ -495,13 +497,15 @@ class OrchestratorNode(Node):
                                                  corner=list(plan.slot_corner), extent=list(plan.slot_extent),
                                                  size=plan.box_size, pick_index=len(records) - 1))
                 self.publish_cell(cell)
-                self.forget_placed(plan)
+                self.forget(plan)
                 emit("placed", episode=k, pick=len(records), box=plan.box_id, container=plan.container_index,
                      decision_ms=round(reply.decision_ms, 2))
                 excluded, grasps, unpicked, retries = set(), set(), set(), 0
             else:
                 failures.append(message)
                 emit("pick_failed", episode=k, box=plan.box_id, reason=message)
+                if not message.startswith(PLAN_FAILED):
+                    self.forget(plan)
                 if message.startswith(PLAN_FAILED):  # that grasp cannot be planned; another may be
                     (unpicked if at_pick else grasps).add((plan.box_id, self.perceived_axis(scene, plan)))
                     continue
