@@ -44,3 +44,15 @@ def test_oriented_precedence__touching_neighbour_along_y_blocks_yab_only():
     centres = [(0, 0, TABLE_Z + 0.05), (0, 0.1, TABLE_Z + 0.05)]
     prec = extract_oriented_precedence(np.full((2, 3), 0.1), np.array([pose(c) for c in centres]), TABLE_Z)
     assert [e for e in edges(prec, np.ones(2, bool)) if e.kind != "ZAB"] == [Edge("YAB", 1, 0, 1), Edge("YAB", 0, 1, 0)]
+
+
+def test_oriented_precedence__two_boxes_cutting_into_each_other_do_not_both_lie_on_the_other():
+    # Perceived plates crossing like an X in side view (estimated extents can cut into each other): where
+    # their top views overlap each is above the other somewhere; the one lying higher over the other wins.
+    sizes = np.array([[0.3, 0.2, 0.02], [0.2, 0.2, 0.02]])
+    poses = np.array([pose((0.0, 0.0, 0.9)), pose((0.04, 0.0, 0.9))])
+    poses[0, :3, :3] = Rotation.from_euler("y", -15, degrees=True).as_matrix()  # rises towards +x
+    poses[1, :3, :3] = Rotation.from_euler("y", 15, degrees=True).as_matrix()  # rises towards -x
+    prec = extract_oriented_precedence(sizes, poses, TABLE_Z)
+    # they cross at x = 0.02; over 1's length, 0 rises 0.12 m past it towards +x, 1 only 0.08 m towards -x
+    assert prec.mb.tolist() == [[False, False], [True, False]]

@@ -48,10 +48,15 @@ def extract_oriented_precedence(sizes: np.ndarray, world_T_boxes: np.ndarray, su
     poses = np.asarray(world_T_boxes, float).reshape(-1, 4, 4)
     n = len(sizes)
     rotations, centres, halves = poses[:, :3, :3], poses[:, :3, 3], sizes / 2
-    mb = np.zeros((n, n), bool)
+    clearance = np.full((n, n), -np.inf)
     for i in range(n):
         for j in range(n):
-            mb[i, j] = i != j and _above(j, i, rotations, centres, halves, config)
+            if i != j:
+                clearance[i, j] = _clearance(j, i, rotations, centres, halves, config)
+    mb = clearance >= -config.contact_tolerance_m
+    # Two boxes cannot each lie on the other; perceived boxes whose estimated extents cut into each other
+    # can look so, and the pair would block each other for ever: the one that lies higher over the other wins.
+    mb &= ~(mb.T & (clearance.T > clearance))
     ab = np.zeros((n, 3, 2, n), bool)
     g, tol = config.gripper_clearance_m, config.contact_tolerance_m
     for i in range(n):
@@ -94,18 +99,20 @@ def _vertical_span(xy: np.ndarray, rotation, centre, half) -> tuple[np.ndarray, 
     return np.where(miss, np.nan, lo), np.where(miss, np.nan, hi)
 
 
-def _above(j, i, rotations, centres, halves, config) -> bool:
-    """Whether box j lies at least partly over box i (j's underside at or above i's top somewhere)."""
+def _clearance(j, i, rotations, centres, halves, config) -> float:
+    """How far box j's underside lies above box i's top where their top views overlap, at best (m; -inf
+    without an overlap): j lies at least partly over i when it is at least minus the contact tolerance."""
     area, overlap = cv2.intersectConvexConvex(_footprint(rotations[j], centres[j], halves[j]),
                                               _footprint(rotations[i], centres[i], halves[i]))
     if area < config.min_overlap_m2 or overlap is None:
-        return False
+        return -np.inf
     polygon = overlap.reshape(-1, 2).astype(float)
     middle = polygon.mean(axis=0)
     samples = np.vstack([middle, middle + 0.8 * (polygon - middle)])
     j_low, _ = _vertical_span(samples, rotations[j], centres[j], halves[j])
     _, i_high = _vertical_span(samples, rotations[i], centres[i], halves[i])
-    return bool(np.any(j_low >= i_high - config.contact_tolerance_m))
+    gaps = j_low - i_high
+    return float(np.nanmax(gaps)) if np.any(np.isfinite(gaps)) else -np.inf
 
 
 def _obb_overlap(rotation, centre, half, rotations, centres, halves) -> np.ndarray:

@@ -34,7 +34,8 @@ def picked_pose(world_T_tip_pick: np.ndarray, world_T_tip_held: np.ndarray,
 
 
 def worth_measuring(ids, sizes_m, poses, uncertain, mb_edges, container_m, skip) -> list[int]:
-    """Ids of the boxes to pick and measure when the policy packs nothing: an extent of theirs is uncertain,
+    """Ids of the boxes to pick and measure when the policy packs nothing (and, in the cell's ``measure_free``,
+    before each decision): an extent of theirs is uncertain,
     their certain extents alone fit the container in some orientation, nothing lies on them, they are not in
     ``skip``; highest top first (the likeliest to be free). ``mb_edges`` are (src, dst) id pairs,
     ``container_m`` the container's inner size.

@@ -66,7 +66,7 @@ plan's cup would meet one, so that box is left out."""
 
 SAME_BOX_M = 0.002
 """A placed box's pose at the pick within this of a measured box's pose is that box (m): both are the one
-measured pose, through float32 messages."""
+measured pose, passed along, so any tolerance would do; another box is centimetres away."""
 
 
 def grasp_exclusions(grasps: set[tuple[int, int]]) -> dict:
