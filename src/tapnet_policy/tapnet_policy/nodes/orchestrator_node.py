@@ -308,22 +308,30 @@ class OrchestratorNode(Node):
         Then the policy ranks, and a search's rollouts pack, every box it may choose by its measured size:
         the chosen box alone measured, the others' guessed extents steer the choice (in the cell a search at
         the container openings gained 0.03 C with true boxes, nothing with perceived ones)."""
-        ids, sizes_m, poses = box_arrays(scene.boxes)
-        mb = [(e.src, e.dst) for e in scene.edges if e.kind == held_measure.MB]
-        container_m = np.asarray(self.container_size, float) * self.metres_per_unit
         failures = []
-        for box_id in held_measure.worth_measuring(ids, sizes_m, poses, [b.uncertain for b in scene.boxes], mb,
-                                                  container_m, set()):
-            index = int(np.flatnonzero(ids == box_id)[0])
-            tip = held_measure.top_tip_pose(poses[index], sizes_m[index])
+        for box_id, up_axis, tip in self.worth_measuring(scene, set()):
             where = tuple(np.round(tip[:3, 3], 2))
-            if (box_id, up_face(poses[index])[0]) in avoided or where in self.measured_tips:
+            if (box_id, up_axis) in avoided or where in self.measured_tips:
                 continue
             self.measured_tips.add(where)
-            _, _, why = self.measure(int(box_id), tip)
+            _, _, why = self.measure(box_id, tip)
             if why:
                 failures.append(why)
         return failures
+
+    def worth_measuring(self, scene: SourceScene, skip: set[int]) -> list[tuple[int, int, np.ndarray]]:
+        """(box id, its upward local axis, the tip pose on its top) of each box of ``scene`` worth measuring
+        held (``held_measure.worth_measuring``), highest first."""
+        ids, sizes_m, poses = box_arrays(scene.boxes)
+        mb = [(e.src, e.dst) for e in scene.edges if e.kind == held_measure.MB]
+        container_m = np.asarray(self.container_size, float) * self.metres_per_unit
+        chosen = []
+        for box_id in held_measure.worth_measuring(ids, sizes_m, poses, [b.uncertain for b in scene.boxes], mb,
+                                                  container_m, skip):
+            index = int(np.flatnonzero(ids == box_id)[0])
+            chosen.append((int(box_id), up_face(poses[index])[0],
+                           held_measure.top_tip_pose(poses[index], sizes_m[index])))
+        return chosen
 
     @staticmethod
     def perceived(scene: SourceScene, box_id: int):
@@ -343,15 +351,9 @@ class OrchestratorNode(Node):
         The boxes measured and found to fit nowhere are not excluded from the scene: a box measured held does
         not change size in a fresh capture, and excluded they made the episode capture and measure them all
         again (up to ``max_scene_retries`` times) before each container opening."""
-        ids, sizes_m, poses = box_arrays(scene.boxes)
-        mb = [(e.src, e.dst) for e in scene.edges if e.kind == held_measure.MB]
-        container_m = np.asarray(self.container_size, float) * self.metres_per_unit
         failures = []
-        for box_id in held_measure.worth_measuring(ids, sizes_m, poses, [b.uncertain for b in scene.boxes], mb,
-                                                  container_m, skip):
-            index = int(np.flatnonzero(ids == box_id)[0])
-            plan, why, _ = self.measured_plan(scene.sequence, self.perceived(scene, box_id),
-                                              held_measure.top_tip_pose(poses[index], sizes_m[index]), grasps)
+        for box_id, _, tip in self.worth_measuring(scene, skip):
+            plan, why, _ = self.measured_plan(scene.sequence, self.perceived(scene, box_id), tip, grasps)
             if plan is not None:
                 return plan, failures
             failures.append(why)
