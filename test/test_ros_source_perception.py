@@ -59,8 +59,10 @@ def probe_main(out: str) -> None:
         out[:3, 3] = xyz
         return out
 
-    node_process = subprocess.Popen([sys.executable, "-m", "tapnet_perception.nodes.source_perception_node"],
-                                    env=ros_support.ros_env())
+    # reliable camera QoS: in one clean-clone run the node perceived no frame in 3 minutes; lost best-effort
+    # frames (1.2 MB each) are the likely reason, not verified
+    node_process = subprocess.Popen([sys.executable, "-m", "tapnet_perception.nodes.source_perception_node",
+                                     "--ros-args", "-p", "image_qos:=reliable"], env=ros_support.ros_env())
     rclpy.init()
     node = rclpy.create_node("probe")
     scenes = []
@@ -73,7 +75,7 @@ def probe_main(out: str) -> None:
         camera_pose = PoseStamped(pose=matrix_to_pose(world_T_camera))
         camera_pose.header.frame_id = "world"
         node.create_publisher(PoseStamped, "source_camera/pose", LATCHED).publish(camera_pose)
-        sensor = image_qos("sensor")
+        sensor = image_qos("reliable")
         publishers = {"color": node.create_publisher(Image, "source_camera/color/image_raw", sensor),
                       "depth": node.create_publisher(Image, "source_camera/depth/image_raw", sensor),
                       "info": node.create_publisher(CameraInfo, "source_camera/camera_info", sensor)}
