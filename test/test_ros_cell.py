@@ -367,22 +367,24 @@ def test_ros_cell__rgbd_episode_remeasures_held_boxes_and_packs_what_it_planned(
 
 
 def scenes_with_measurements(bag: Path):
-    """(SourceScene, the MeasuredBoxes boxes of the revision it applied) of every scene in ``bag``."""
+    """(SourceScene, the MeasuredBoxes boxes of the revision it applied) of every scene in ``bag``.
+
+    Revisions are gathered first: the recorder may receive a scene before the MeasuredBoxes message it
+    applied (two publishers), so the bag's order says nothing about which came first."""
     from rosbags.rosbag2 import Reader
     from rosbags.typesys import Stores, get_typestore, get_types_from_msg
 
-    store, revisions, pairs = get_typestore(Stores.ROS2_JAZZY), {0: []}, []
+    store = get_typestore(Stores.ROS2_JAZZY)
     with Reader(bag) as reader:
         for c in reader.connections:
             store.register(get_types_from_msg(c.msgdef.data, c.msgtype))
-        wanted = [c for c in reader.connections if c.topic in ("measured_boxes", "source_scene")]
-        for connection, _, raw in reader.messages(wanted):
-            msg = store.deserialize_cdr(raw, connection.msgtype)
-            if connection.topic == "measured_boxes":
-                revisions[msg.revision] = list(msg.boxes)
-            else:
-                pairs.append((msg, revisions[msg.measurements_revision]))
-    return pairs
+        messages = lambda topic: [store.deserialize_cdr(raw, c.msgtype)  # noqa: E731
+                                  for c, _, raw in reader.messages([c for c in reader.connections if c.topic == topic])]
+        revisions = {0: [], **{msg.revision: list(msg.boxes) for msg in messages("measured_boxes")}}
+        scenes = messages("source_scene")
+    missing = sorted({scene.measurements_revision for scene in scenes} - set(revisions))
+    assert not missing, f"scenes applied MeasuredBoxes revisions {missing} that the bag does not hold"
+    return [(scene, revisions[scene.measurements_revision]) for scene in scenes]
 
 
 def same_box(a, b) -> bool:
