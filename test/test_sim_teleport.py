@@ -92,3 +92,18 @@ def test_lowered__a_box_overlapping_a_neighbour_stops_on_its_top_and_nothing_fli
         np.testing.assert_allclose(cell.scene.world_T_box(moved), stopped, atol=1e-6)
         cell.scene.settle()
         assert all(container.contains(cell.scene.world_T_box(i)[:3, 3]) for i in (resting, moved))
+
+
+def test_in_the_way__boxes_in_a_face_access_volume_or_on_the_top_block_it_neighbours_touching_the_side_do_not():
+    """Box 1 lies on box 0; box 2 stands 8 cm beyond box 0's +x face, box 3 8 mm beyond box 2's +x face, and
+    box 4 touches box 2's +y side (all on the table)."""
+    with Cell(prefer_egl=False) as cell:
+        cell.scene.add_boxes_layout(np.array([[50, 50, 40], [30, 30, 20], [20, 20, 20], [10, 20, 20], [20, 10, 20]]),
+                                    np.array([[0, 0, 0], [10, 10, 40], [70, 0, 0], [92, 0, 0], [70, 20, 0]]))
+        way = lambda box, outward: cell.scene.in_the_way(box, outward, teleport.ACCESS_DEPTH_M,  # noqa: E731
+                                                          teleport.ACCESS_TOLERANCE_M)
+        assert way(0, [0, 0, 1]) == [1]
+        assert way(0, [1, 0, 0]) == [] and way(2, [-1, 0, 0]) == []
+        assert way(2, [1, 0, 0]) == [3]
+        assert way(2, [0, 1, 0]) == [4] and way(2, [0, 0, 1]) == [] and way(4, [0, 0, 1]) == []
+        assert way(1, [0, 0, 1]) == [] and way(1, [0, 0, -1]) == [0]

@@ -273,6 +273,31 @@ class Scene(Workspace):
         hits = p.rayTestBatch(starts.tolist(), ends.tolist(), physicsClientId=self.client)
         return all(hit[0] == self.box_bodies[box_id] for hit in hits)
 
+    def in_the_way(self, box_id: int, outward: np.ndarray, depth_m: float, tolerance_m: float) -> list[int]:
+        """Ids of the other boxes reaching more than ``tolerance_m`` into the access volume of box ``box_id``'s
+        face whose outward normal is nearest ``outward`` (world): the face extruded ``depth_m`` outward and
+        shrunk by ``tolerance_m`` across, the room a gripper needs to take the box by that face.
+
+        Judged by pybullet on the true boxes (a probe body of that volume, removed at once, never stepped),
+        so a pick that perception allowed because it missed a neighbour fails here as a real gripper would."""
+        world_T_box = self.world_T_box(box_id)
+        half = self.config.scale.to_m(self.box_sizes_units[box_id]) / 2
+        alignment = world_T_box[:3, :3].T @ np.asarray(outward, float)
+        axis = int(np.argmax(np.abs(alignment)))
+        normal = world_T_box[:3, axis] * np.sign(alignment[axis])
+        probe_half = np.maximum(half - tolerance_m, 1e-4)
+        probe_half[axis] = depth_m / 2
+        probe_pose = world_T_box.copy()
+        probe_pose[:3, 3] += normal * (half[axis] + depth_m / 2)
+        shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=probe_half.tolist(), physicsClientId=self.client)
+        probe = p.createMultiBody(0.0, shape, -1, *pose_from_matrix(probe_pose), physicsClientId=self.client)
+        try:
+            return [other for other, body in enumerate(self.box_bodies) if other != box_id and any(
+                point[8] < -tolerance_m for point in p.getClosestPoints(probe, body, 0.0, physicsClientId=self.client))]
+        finally:
+            p.removeBody(probe, physicsClientId=self.client)
+            p.removeCollisionShape(shape, physicsClientId=self.client)
+
     def first_contact(self, world_T_tip: np.ndarray, span_m: float) -> tuple[int, float]:
         """(body, offset m) of the first thing a suction cup at ``world_T_tip`` (z into the face it grasps)
         meets when it approaches along its axis from ``span_m`` before the planned contact to ``span_m``

@@ -204,8 +204,9 @@ class SimNode(LifecycleNode):
         scene = self.cell.scene
         truth = scene.boxes()
         world_T_perceived = pose_to_matrix(request.pick_pose)
-        box_id, why = self.box_under_cup(pose_to_matrix(request.tip_pose))
-        if box_id < 0:
+        world_T_tip = pose_to_matrix(request.tip_pose)
+        box_id, why = self.box_under_cup(world_T_tip)
+        if box_id < 0 or (why := self.blocked(box_id, world_T_tip)):
             response.success, response.message = False, why
             return response
         target = teleport.teleport_target(truth[box_id].world_T_box, world_T_perceived,
@@ -241,6 +242,16 @@ class SimNode(LifecycleNode):
         if box_id < 0 or box_id in self.shipped or box_id in scene.container_contents()[0]:
             return -1, f"{where} meets {what}, which is not a box in the source"
         return box_id, ""
+
+    def blocked(self, box_id: int, world_T_tip: np.ndarray) -> str:
+        """Why a gripper cannot take source box ``box_id`` with its cup at ``world_T_tip`` ("" when it can): a
+        box in the access volume of the face the cup takes, or lying on its top (``teleport.ACCESS_DEPTH_M``)."""
+        for outward, what in ((-world_T_tip[:3, 2], "in the gripper's way at the face it takes"),
+                              (np.array([0.0, 0.0, 1.0]), "on its top")):
+            others = self.cell.scene.in_the_way(box_id, outward, teleport.ACCESS_DEPTH_M, teleport.ACCESS_TOLERANCE_M)
+            if others:
+                return f"box {box_id} cannot be taken: box {', '.join(map(str, others))} {what}"
+        return ""
 
     def on_present_held_box(self, request, response):
         response.box_id = -1
