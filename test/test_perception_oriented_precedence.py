@@ -56,3 +56,16 @@ def test_oriented_precedence__two_boxes_cutting_into_each_other_do_not_both_lie_
     prec = extract_oriented_precedence(sizes, poses, TABLE_Z)
     # they cross at x = 0.02; over 1's length, 0 rises 0.12 m past it towards +x, 1 only 0.08 m towards -x
     assert prec.mb.tolist() == [[False, False], [True, False]]
+
+
+def test_oriented_precedence__boxes_standing_nearly_upright_still_lie_on_each_other():
+    # The true poses of the simulator's settled boxes (episode 16 of the cell benchmark): box 1, on its side,
+    # rests squarely on box 0; both are upright to within a few microradians, so each top corner projects a
+    # few hundredths of a millimetre from the bottom corner under it. Those slivers once hid the overlap.
+    sizes = np.array([[0.208, 0.196, 0.172], [0.236, 0.156, 0.196]])
+    poses = np.array([pose((0.245, -0.51, 0.836), 1.0), pose((0.213, -0.495, 0.999), 0.8)])
+    poses[0, :3, :3] = poses[0, :3, :3] @ Rotation.from_euler("xy", [1e-4, -1e-4]).as_matrix()
+    poses[1, :3, :3] = poses[1, :3, :3] @ Rotation.from_euler("x", 90, degrees=True).as_matrix() @ \
+        Rotation.from_euler("y", 1e-4).as_matrix()
+    prec = extract_oriented_precedence(sizes, poses, TABLE_Z)
+    assert prec.mb.tolist() == [[False, True], [False, False]]

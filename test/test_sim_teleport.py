@@ -94,7 +94,7 @@ def test_lowered__a_box_overlapping_a_neighbour_stops_on_its_top_and_nothing_fli
         assert all(container.contains(cell.scene.world_T_box(i)[:3, 3]) for i in (resting, moved))
 
 
-def test_in_the_way__boxes_in_a_face_access_volume_or_on_the_top_block_it_neighbours_touching_the_side_do_not():
+def test_in_the_way_and_lying_on__a_box_on_the_top_or_in_a_face_access_volume_blocks_a_touching_side_does_not():
     """Box 1 lies on box 0; box 2 stands 8 cm beyond box 0's +x face, box 3 8 mm beyond box 2's +x face, and
     box 4 touches box 2's +y side (all on the table)."""
     with Cell(prefer_egl=False) as cell:
@@ -107,3 +107,4 @@ def test_in_the_way__boxes_in_a_face_access_volume_or_on_the_top_block_it_neighb
         assert way(2, [1, 0, 0]) == [3]
         assert way(2, [0, 1, 0]) == [4] and way(2, [0, 0, 1]) == [] and way(4, [0, 0, 1]) == []
         assert way(1, [0, 0, 1]) == [] and way(1, [0, 0, -1]) == [0]
+        assert [cell.scene.lying_on(box) for box in range(5)] == [[1], [], [], [], []]

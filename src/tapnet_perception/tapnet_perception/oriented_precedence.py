@@ -77,10 +77,20 @@ def extract_oriented_precedence(sizes: np.ndarray, world_T_boxes: np.ndarray, su
     return Precedence(mb=mb, ab=ab)
 
 
+FOOTPRINT_MERGE_M = 1e-4
+"""Hull corners of a footprint closer than this are one corner. A box standing nearly upright projects each
+top corner a few hundredths of a millimetre from the bottom corner under it, and ``cv2.intersectConvexConvex``
+finds no overlap at all with a polygon holding such a sliver edge: boxes resting squarely on others had no
+MB edge (in the simulator's true scenes too)."""
+
+
 def _footprint(rotation, centre, half) -> np.ndarray:
-    """(k, 2) float32 convex hull of the box's corners projected on the world xy plane."""
+    """(k, 2) float32 convex hull of the box's corners projected on the world xy plane, corners closer than
+    ``FOOTPRINT_MERGE_M`` merged."""
     corners = (_CORNER_SIGNS * half) @ rotation.T + centre
-    return cv2.convexHull(corners[:, :2].astype(np.float32)).reshape(-1, 2)
+    hull = cv2.convexHull(corners[:, :2].astype(np.float32)).reshape(-1, 2)
+    apart = np.linalg.norm(hull - np.roll(hull, 1, axis=0), axis=1) >= FOOTPRINT_MERGE_M
+    return hull[apart] if apart.sum() >= 3 else hull
 
 
 def _vertical_span(xy: np.ndarray, rotation, centre, half) -> tuple[np.ndarray, np.ndarray]:

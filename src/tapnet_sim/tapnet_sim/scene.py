@@ -65,6 +65,7 @@ class Scene(Workspace):
         super().__init__(client, config)
         self.box_bodies: list[int] = []
         self.box_sizes_units: list[np.ndarray] = []
+        self._probes: dict[tuple, int] = {}
         self._texture = cardboard_texture(client) if config.look.style == "cardboard" else None
         self.arm_brake: Optional[Callable[[], Callable[[], None]]] = None
         """Set by the cell once its robot exists (`Robot.braked`): what holds the idle arm while boxes settle."""
@@ -278,8 +279,8 @@ class Scene(Workspace):
         face whose outward normal is nearest ``outward`` (world): the face extruded ``depth_m`` outward and
         shrunk by ``tolerance_m`` across, the room a gripper needs to take the box by that face.
 
-        Judged by pybullet on the true boxes (a probe body of that volume, removed at once, never stepped),
-        so a pick that perception allowed because it missed a neighbour fails here as a real gripper would."""
+        Judged by pybullet on the true boxes (a probe shape of that volume, in no body), so a pick that
+        perception allowed because it missed a neighbour fails here as a real gripper would."""
         world_T_box = self.world_T_box(box_id)
         half = self.config.scale.to_m(self.box_sizes_units[box_id]) / 2
         alignment = world_T_box[:3, :3].T @ np.asarray(outward, float)
@@ -289,14 +290,29 @@ class Scene(Workspace):
         probe_half[axis] = depth_m / 2
         probe_pose = world_T_box.copy()
         probe_pose[:3, 3] += normal * (half[axis] + depth_m / 2)
-        shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=probe_half.tolist(), physicsClientId=self.client)
-        probe = p.createMultiBody(0.0, shape, -1, *pose_from_matrix(probe_pose), physicsClientId=self.client)
-        try:
-            return [other for other, body in enumerate(self.box_bodies) if other != box_id and any(
-                point[8] < -tolerance_m for point in p.getClosestPoints(probe, body, 0.0, physicsClientId=self.client))]
-        finally:
-            p.removeBody(probe, physicsClientId=self.client)
-            p.removeCollisionShape(shape, physicsClientId=self.client)
+        position, orientation = pose_from_matrix(probe_pose)
+        shape = self._probe_shape(probe_half)
+        return [other for other, body in enumerate(self.box_bodies) if other != box_id and any(
+            point[8] < -tolerance_m for point in p.getClosestPoints(
+                -1, body, 0.0, collisionShapeA=shape, collisionShapePositionA=position,
+                collisionShapeOrientationA=orientation, physicsClientId=self.client))]
+
+    def _probe_shape(self, half_m: np.ndarray) -> int:
+        """A pybullet box shape of half extents ``half_m``, made once per size to a tenth of a millimetre
+        (pybullet never frees a collision shape, and box sizes repeat)."""
+        key = tuple(np.round(half_m, 4))
+        if key not in self._probes:
+            self._probes[key] = p.createCollisionShape(p.GEOM_BOX, halfExtents=list(key), physicsClientId=self.client)
+        return self._probes[key]
+
+    def lying_on(self, box_id: int, min_normal_z: float = 0.5) -> list[int]:
+        """Ids of the boxes that rest on box ``box_id``: touching it where its surface faces up (the contact
+        normal on it, pointing to the other box, at least ``min_normal_z`` up). Lifting it would carry or
+        drop them."""
+        p.performCollisionDetection(physicsClientId=self.client)
+        body = self.box_bodies[box_id]
+        return [other for other, above in enumerate(self.box_bodies) if other != box_id and any(
+            point[7][2] >= min_normal_z for point in p.getContactPoints(above, body, physicsClientId=self.client))]
 
     def first_contact(self, world_T_tip: np.ndarray, span_m: float) -> tuple[int, float]:
         """(body, offset m) of the first thing a suction cup at ``world_T_tip`` (z into the face it grasps)

@@ -245,12 +245,12 @@ class SimNode(LifecycleNode):
 
     def blocked(self, box_id: int, world_T_tip: np.ndarray) -> str:
         """Why a gripper cannot take source box ``box_id`` with its cup at ``world_T_tip`` ("" when it can): a
-        box in the access volume of the face the cup takes, or lying on its top (``teleport.ACCESS_DEPTH_M``)."""
-        for outward, what in ((-world_T_tip[:3, 2], "in the gripper's way at the face it takes"),
-                              (np.array([0.0, 0.0, 1.0]), "on its top")):
-            others = self.cell.scene.in_the_way(box_id, outward, teleport.ACCESS_DEPTH_M, teleport.ACCESS_TOLERANCE_M)
-            if others:
-                return f"box {box_id} cannot be taken: box {', '.join(map(str, others))} {what}"
+        box resting on it, or one in the access volume of the face the cup takes (``teleport.ACCESS_DEPTH_M``)."""
+        scene = self.cell.scene
+        if others := scene.lying_on(box_id):
+            return f"box {box_id} cannot be taken: box {', '.join(map(str, others))} lies on it"
+        if others := scene.in_the_way(box_id, -world_T_tip[:3, 2], teleport.ACCESS_DEPTH_M, teleport.ACCESS_TOLERANCE_M):
+            return f"box {box_id} cannot be taken: box {', '.join(map(str, others))} in the gripper's way at that face"
         return ""
 
     def on_present_held_box(self, request, response):

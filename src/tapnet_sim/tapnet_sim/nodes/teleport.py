@@ -22,10 +22,10 @@ CUP_LOOKOUT_M = 0.06
 """How far before the planned contact the cup's straight final approach starts (the motion planner's
 ``approach_distance_m``): what it meets there it would crash into; beyond the contact, the same distance."""
 ACCESS_DEPTH_M, ACCESS_TOLERANCE_M = 0.04, 0.003
-"""A pick needs the access volume of the face the cup takes, and of the box's top (nothing may lie on a box
-lifted out), free of other boxes by more than the tolerance: the depth and tolerance of the precedence
-graph's access volumes (``OrientedPrecedenceConfig``), so a cell run on true boxes never meets a block, and
-one whose perception missed a neighbour cannot take a box that a real gripper could not reach."""
+"""A pick needs nothing resting on the box and the access volume of the face the cup takes free of other boxes
+by more than the tolerance: the depth and tolerance of the precedence graph's access volumes
+(``OrientedPrecedenceConfig``), so a cell run on true boxes does not meet a block, and one whose perception
+missed a neighbour cannot take a box that a real gripper could not reach."""
 PLACE_PUSH_M = 0.002
 """A box lowered into a slot a little too tight for it pushes its neighbours aside by up to this much
 (light boxes slide, cardboard gives); one that overlaps something deeper stops higher (``lowered``)."""
