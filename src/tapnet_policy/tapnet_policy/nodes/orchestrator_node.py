@@ -62,6 +62,10 @@ PLAN_FAILED, TELEPORT_FAILED = "plan:", "teleport:"
 motion planner found no motion for the plan's grasp (out of reach, the arm blocked at the pick, ...), so the
 box is asked for by another grasp and left out once every grasp failed; the teleport found no box where the
 plan's cup would meet one, so that box is left out."""
+FACE_BLOCKED = "in the gripper's way at that face"
+"""What a teleport failure says when another box stands where the gripper needs room at the face the plan
+takes (the sim's ``blocked``): only that grasp is left out, as after a plan that failed at the pick; the box
+may still be taken by another face."""
 
 
 SAME_BOX_M = 0.002
@@ -506,11 +510,10 @@ class OrchestratorNode(Node):
             else:
                 failures.append(message)
                 emit("pick_failed", episode=k, box=plan.box_id, reason=message)
-                if not message.startswith(PLAN_FAILED):
-                    self.forget(plan)
-                if message.startswith(PLAN_FAILED):  # that grasp cannot be planned; another may be
+                if message.startswith(PLAN_FAILED) or FACE_BLOCKED in message:  # that grasp fails; another may not
                     (unpicked if at_pick else grasps).add((plan.box_id, self.perceived_axis(scene, plan)))
                     continue
+                self.forget(plan)
                 if message.startswith(TELEPORT_FAILED):
                     excluded.add(plan.box_id)
                     continue
@@ -542,12 +545,21 @@ class OrchestratorNode(Node):
         return result
 
 
+def spin_until_shutdown(executor) -> None:
+    """Spin ``executor`` until the context shuts down: the shutdown at the end of a run raises in the spinning
+    thread, and printed there it read as a crash at the end of every orchestrator log."""
+    try:
+        executor.spin()
+    except ExternalShutdownException:
+        pass
+
+
 def main(args=None):
     rclpy.init(args=args)
     node = OrchestratorNode()
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner = threading.Thread(target=spin_until_shutdown, args=(executor,), daemon=True)
     spinner.start()
     code = 0
     try:
