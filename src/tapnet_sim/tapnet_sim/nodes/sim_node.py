@@ -260,7 +260,7 @@ class SimNode(LifecycleNode):
             return response
         world_T_tip = pose_to_matrix(request.tip_pose)
         box_id, why = self.box_under_cup(world_T_tip)
-        if box_id < 0:
+        if box_id < 0 or (why := self.blocked(box_id, world_T_tip)):  # showing a box to the camera is a pick
             response.success, response.message = False, why
             return response
         frame, held_tip = self.cell.show_held_box(box_id, world_T_tip, self.rng)
