@@ -42,6 +42,3 @@ def test_worth_measuring__uncertain_uncovered_boxes_that_could_fit_highest_first
     # container as perceived, but may be too tall for the room left in a part-filled one), highest top first
     assert held_measure.worth_measuring(ids, sizes, poses, uncertain, mb, container, skip=set()) == [1, 0, 2]
     assert held_measure.worth_measuring(ids, sizes, poses, uncertain, mb, container, skip={1}) == [0, 2]
-    # box 2 perceived on box 0 though its top lies 0.1 m lower: it lies on 0's guessed extent, 0 stays free
-    assert held_measure.worth_measuring(ids, sizes, poses, uncertain, mb + [(2, 0)], container, skip=set()) == [1, 0, 2]
-    assert held_measure.worth_measuring(ids, sizes, poses, uncertain, mb + [(0, 2)], container, skip=set()) == [1, 0]

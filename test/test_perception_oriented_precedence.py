@@ -69,3 +69,15 @@ def test_oriented_precedence__boxes_standing_nearly_upright_still_lie_on_each_ot
         Rotation.from_euler("y", 1e-4).as_matrix()
     prec = extract_oriented_precedence(sizes, poses, TABLE_Z)
     assert prec.mb.tolist() == [[False, True], [False, False]]
+
+
+def test_oriented_precedence__a_guessed_extent_poking_into_a_higher_box_side_does_not_lie_on_it():
+    # Perceived in a cell scene: box 0, tilted, guessed 0.40 m tall, pokes a few millimetres into the side of
+    # box 1 (measured, lying higher) near box 0's top; the old rule made 0 lie on 1, and 1 was never free.
+    sizes = np.array([[0.261, 0.246, 0.403], [0.242, 0.199, 0.155]])
+    poses = np.array([pose((-0.218, -0.526, 0.977)), pose((-0.22, -0.253, 1.187))])
+    poses[0, :3, :3] = Rotation.from_euler("xyz", [-0.6, -13.4, -89.1], degrees=True).as_matrix()
+    poses[1, :3, :3] = Rotation.from_euler("xyz", [-177.4, 0.2, -180.0], degrees=True).as_matrix()
+    prec = extract_oriented_precedence(sizes, poses, TABLE_Z)
+    assert not prec.mb.any()
+    assert prec.ab[0, :, :, 1].any()  # box 1 still stands in one of box 0's access volumes

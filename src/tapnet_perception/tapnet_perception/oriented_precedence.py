@@ -111,7 +111,12 @@ def _vertical_span(xy: np.ndarray, rotation, centre, half) -> tuple[np.ndarray, 
 
 def _clearance(j, i, rotations, centres, halves, config) -> float:
     """How far box j's underside lies above box i's top where their top views overlap, at best (m; -inf
-    without an overlap): j lies at least partly over i when it is at least minus the contact tolerance."""
+    without an overlap): j lies at least partly over i when it is at least minus the contact tolerance.
+
+    Only where j reaches higher than the plane of i's upward face: a box lying on another always does, and
+    perceived boxes whose guessed extents cut into each other otherwise made a lower one lie on a higher one
+    where it poked into its side (in the cell a tall guess of a box beside a measured one blocked the
+    measured one, and nothing else was free)."""
     area, overlap = cv2.intersectConvexConvex(_footprint(rotations[j], centres[j], halves[j]),
                                               _footprint(rotations[i], centres[i], halves[i]))
     if area < config.min_overlap_m2 or overlap is None:
@@ -119,10 +124,18 @@ def _clearance(j, i, rotations, centres, halves, config) -> float:
     polygon = overlap.reshape(-1, 2).astype(float)
     middle = polygon.mean(axis=0)
     samples = np.vstack([middle, middle + 0.8 * (polygon - middle)])
-    j_low, _ = _vertical_span(samples, rotations[j], centres[j], halves[j])
+    j_low, j_high = _vertical_span(samples, rotations[j], centres[j], halves[j])
     _, i_high = _vertical_span(samples, rotations[i], centres[i], halves[i])
-    gaps = j_low - i_high
+    gaps = np.where(j_high > _top_plane_height(samples, rotations[i], centres[i], halves[i]), j_low - i_high, np.nan)
     return float(np.nanmax(gaps)) if np.any(np.isfinite(gaps)) else -np.inf
+
+
+def _top_plane_height(xy: np.ndarray, rotation, centre, half) -> np.ndarray:
+    """World z ``(m,)`` of the plane of the box's upward face over the points ``xy`` ``(m, 2)``."""
+    axis = int(np.argmax(np.abs(rotation[2])))
+    normal = rotation[:, axis] * np.sign(rotation[2, axis])
+    top = centre + normal * half[axis]
+    return top[2] - (np.asarray(xy, float) - top[:2]) @ normal[:2] / normal[2]
 
 
 def _obb_overlap(rotation, centre, half, rotations, centres, halves) -> np.ndarray:

@@ -43,25 +43,14 @@ def worth_measuring(ids, sizes_m, poses, uncertain, mb_edges, container_m, skip)
     Not only boxes too large for an empty container: a box whose guessed height is 0.3 m instead of 0.13 m
     fits an empty container but not the room left in a part-filled one, and leaving it out closes that
     container early (in the cell benchmark, most containers closed while a box that fitted was still in view).
-
-    An MB edge covers a box only when its source's top is not lower than the box's own: a box perceived on
-    another whose top lies below that one's top lies on its guessed extent, not on anything the camera saw.
-    A box leaning tilted on a neighbour, perceived twice its height, reached under that neighbour, was never
-    measured, and the cell ended stuck; where the guess was right, picking it fails (the sim refuses it).
     """
-    tops = {int(box_id): top_height(pose, size) for box_id, size, pose in zip(ids, sizes_m, poses)}
-    covered = {int(dst) for src, dst in mb_edges if tops[int(src)] >= tops[int(dst)]}
+    covered = {dst for _, dst in mb_edges}
     room = np.sort(np.asarray(container_m, float))
     chosen = []
     for box_id, size, pose, unsure in zip(ids, sizes_m, poses, uncertain):
         certain = np.where(unsure, 0.0, np.asarray(size, float))
         if box_id in covered or box_id in skip or not np.any(unsure) or not np.all(np.sort(certain) <= room):
             continue
-        chosen.append((tops[int(box_id)], int(box_id)))
+        axis, _ = up_face(pose)
+        chosen.append((pose[2, 3] + abs(pose[2, axis]) * size[axis] / 2, int(box_id)))
     return [box_id for _, box_id in sorted(chosen, reverse=True)]
-
-
-def top_height(world_T_box: np.ndarray, size_m) -> float:
-    """World height of the centre of the box's upward face (m)."""
-    axis, _ = up_face(world_T_box)
-    return float(world_T_box[2, 3] + abs(world_T_box[2, axis]) * np.asarray(size_m, float)[axis] / 2)

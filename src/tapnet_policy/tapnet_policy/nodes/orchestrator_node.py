@@ -349,19 +349,26 @@ class OrchestratorNode(Node):
         return int(matching_axes(pose_to_matrix(plan.box_pose), world_T_perceived)[plan.grasp_axis])
 
     def measure_uncertain(self, scene: SourceScene, skip: set[int], grasps: set[tuple[int, int]]):
-        """(plan, failures) for the first box not in ``skip`` that its uncertain extent may have kept out and
-        that, measured, the policy can place by none of ``grasps``; (None, failures) when there is none.
+        """(plan, failures, unshown) for the first box not in ``skip`` that its uncertain extent may have kept
+        out and that, measured, the policy can place by none of ``grasps``; plan None when there is none. Boxes
+        whose top grasp is among ``grasps`` are not tried; ``unshown`` holds the (box, top axis) grasps that
+        could not show their box (the sim refuses to lift a box another lies on: until the scene changes, so
+        would the next try).
 
         The boxes measured and found to fit nowhere are not excluded from the scene: a box measured held does
         not change size in a fresh capture, and excluded they made the episode capture and measure them all
         again (up to ``max_scene_retries`` times) before each container opening."""
-        failures = []
-        for box_id, _, tip in self.worth_measuring(scene, skip):
-            plan, why, _ = self.measured_plan(scene.sequence, self.perceived(scene, box_id), tip, grasps)
+        failures, unshown = [], set()
+        for box_id, up_axis, tip in self.worth_measuring(scene, skip):
+            if (box_id, up_axis) in grasps:
+                continue
+            plan, why, box_refused = self.measured_plan(scene.sequence, self.perceived(scene, box_id), tip, grasps)
             if plan is not None:
-                return plan, failures
+                return plan, failures, unshown
+            if not box_refused:
+                unshown.add((box_id, up_axis))
             failures.append(why)
-        return None, failures
+        return None, failures, unshown
 
     def on_executor(self, send, *args):
         """The future that ``send(*args)`` returns, called on the executor's thread.
@@ -454,8 +461,9 @@ class OrchestratorNode(Node):
                 continue
             plan = reply.plan
             if reply.status == Response.NO_FEASIBLE_PLACEMENT and self.measure_held:
-                plan, measure_failures = self.measure_uncertain(scene, excluded, avoided)
+                plan, measure_failures, unshown = self.measure_uncertain(scene, excluded, avoided)
                 failures += measure_failures
+                unpicked |= unshown
                 if plan is not None:
                     reply.status = Response.OK
             elif self.measure_held and any((chosen := self.perceived(scene, plan.box_id)).uncertain):
