@@ -61,7 +61,7 @@ PLAN_FAILED, TELEPORT_FAILED = "plan:", "teleport:"
 """Failure messages after which the source is as it was, so the policy is asked again on the same scene: the
 motion planner found no motion for the plan's grasp (out of reach, the arm blocked at the pick, ...), so the
 box is asked for by another grasp and left out once every grasp failed; the teleport found no box where the
-plan's cup would meet one, so that box is left out."""
+plan's cup would meet one, or another box lying on it, so that box is left out."""
 FACE_BLOCKED = "in the gripper's way at that face"
 """What a teleport failure says when another box stands where the gripper needs room at the face the plan
 takes (the sim's ``blocked``): only that grasp is left out, as after a plan that failed at the pick; the box
