@@ -58,8 +58,7 @@ def main(argv=None) -> int:
     scenes = []
     with Cell(prefer_egl=False) as cell:
         for k in tqdm(range(args.scenes), desc="scenes"):
-            while cell.scene.box_bodies:
-                cell.scene.remove_last_box()
+            cell.scene.remove_boxes()
             rng = np.random.default_rng(args.seed * 100_003 + k)
             cell.scene.add_boxes_stacked(np.asarray(generate("rand", args.boxes, rng), dtype=np.int64), rng)
             scenes.append({"scene": k, **disagreements(cell)})

@@ -210,6 +210,11 @@ class Scene(Workspace):
         p.removeBody(self.box_bodies.pop(), physicsClientId=self.client)
         self.box_sizes_units.pop()
 
+    def remove_boxes(self) -> None:
+        """Remove every box: the source is empty for the next scene."""
+        while self.box_bodies:
+            self.remove_last_box()
+
     # ---- physics ---------------------------------------------------------------------------------------
     def settle(self, max_s: Optional[float] = None) -> SettleReport:
         """Step physics until every box rests (see PhysicsConfig) or `max_s` (default `settle_max_s`) passed.

@@ -174,8 +174,7 @@ class SimNode(LifecycleNode):
         scene = self.cell.scene
         if self.cell.suction.holding:
             self.cell.suction.deactivate()
-        while scene.box_bodies:
-            scene.remove_last_box()
+        scene.remove_boxes()
         self.cell.robot.reset(np.asarray(self.cell.config.robot.home_q_rad))
         self.rng = np.random.default_rng(request.seed)
         self.episode, self.open_container, self.shipped = request.episode, 0, {}
