@@ -175,6 +175,7 @@ class ExecutorNode(Node):
             if what == "to grasp":
                 self.feedback(goal_handle, "grasp", float(t[-1] / sampled.t_s[-1]))
                 held = self.wait(self.suction.call_async(SetBool.Request(data=True)), "sim/suction")
+                self.get_logger().info(f"box {plan.box_id}: vacuum on at the grasp: {held.message}")
                 if not held.success:  # back the way it came: left at the grasp the arm stood in the pile, and
                     # above it, in the source camera's view, it was perceived as a box
                     times, q_back = convert.back_out(names, durations, sampled.t_s, sampled.q)

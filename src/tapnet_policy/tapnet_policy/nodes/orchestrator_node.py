@@ -500,6 +500,8 @@ class OrchestratorNode(Node):
                 break
             with self.phase("execute"):
                 success, message, at_pick = self.execute(plan)
+            self.get_logger().info(f"episode {k}, box {plan.box_id} to container {plan.container_index} at "
+                                   f"{list(plan.slot_corner)}: {message}")
             if message.startswith(PLAN_FAILED):
                 plan_failures += 1
             else:
