@@ -42,6 +42,9 @@ def test_ros_cell__episodes_pack_every_box_once_despite_a_policy_restart(cell_ru
         assert episode["total"] == BOXES and episode["packed"] == BOXES - episode["dropped"] >= BOXES - 1
         assert episode["packed_in_truth"] == episode["packed"] and episode["left_in_source"] == 0
         assert 0.0 < episode["C"] <= 1.0 and episode["N_t"] >= 1
+        # the container camera saw every placement at its slot (a box it missed would not be recorded)
+        assert episode["placements_unchecked"] == episode["containers_disturbed"] == 0
+        assert not [f for f in episode["failures"] if f.startswith("placement unseen")]
     assert summary["modes"]["perception"] == "truth" and summary["modes"]["motion"] == "teleport"
     memory = summary["memory_mb"]
     assert set(memory["growth_pct"]) == set(summary["restarts"]) | {"cell_orchestrator"}
@@ -101,6 +104,7 @@ def test_ros_cell__planned_motion_packs_the_boxes_into_slots_beside_the_walls(pl
     # the arm lowers each box into its slot (the first one into the corner of two walls) and lets go
     assert episode["status"] == "done" and episode["packed"] == episode["total"] - episode["dropped"] >= 4
     assert episode["packed_in_truth"] == episode["packed"] and 0.0 < episode["C"] <= 1.0
+    assert episode["placements_unchecked"] == 0
 
 
 def test_ros_cell__bag_keeps_every_camera_frame(planned_run):

@@ -6,9 +6,11 @@ Pinocchio's inverse-kinematics example); it is a test utility, not the cell's mo
 import airo_models
 import numpy as np
 import pinocchio as pin
+import pybullet as p
 import pytest
 
 from tapnet_sim.cell import Cell
+from tapnet_sim.frames import pose_from_matrix
 from tapnet_sim.robot import JointTrajectory
 
 TOOL_DOWN = np.diag([1.0, -1.0, -1.0])
@@ -151,3 +153,22 @@ def test_suction__releases_where_commanded_within_2mm(pick_and_place):
 def test_robot__trajectory_without_obstacles_reports_no_collision(pick_and_place):
     assert pick_and_place["approach"].collisions == ()
     assert pick_and_place["carry"].collisions == ()
+
+
+def test_suction__holds_the_box_at_the_cup_face_not_one_against_the_tool_side():
+    """The cup link is the whole tool: a box touching its side is not sucked on, the one under its face is."""
+    with Cell(prefer_egl=False) as cell:
+        cell.scene.add_boxes_layout(np.array([[50, 40, 30], [50, 40, 30]]), np.array([[0, 0, 0], [60, 0, 0]]))
+        cell.robot.reset(READY_Q)
+        world_T_tip = cell.robot.world_T_tip()
+        half = cell.scene.boxes()[0].size_m / 2
+        beside = world_T_tip.copy()  # box axes along the tip's: its -x face flush with the tool's side
+        beside[:3, 3] = world_T_tip[:3, :3] @ [cell.config.robot.cup_radius_m + half[0] - 0.001, 0.0, -0.10] \
+            + world_T_tip[:3, 3]
+        below = world_T_tip.copy()  # its -z face 1 mm from the cup's face
+        below[:3, 3] = world_T_tip[:3, :3] @ [0.0, 0.0, half[2] + 0.001] + world_T_tip[:3, 3]
+        client = cell.client
+        p.resetBasePositionAndOrientation(cell.scene.box_bodies[0], *pose_from_matrix(beside), physicsClientId=client)
+        assert cell.suction.activate() is None
+        p.resetBasePositionAndOrientation(cell.scene.box_bodies[1], *pose_from_matrix(below), physicsClientId=client)
+        assert cell.suction.activate() == 1

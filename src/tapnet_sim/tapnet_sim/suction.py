@@ -1,8 +1,10 @@
 """Contact-triggered vacuum gripper at the cup tip: activation fixes the touching box to the cup.
 
 A real suction cup holds what it is pressed against; here activation looks for the nearest box whose surface
-is within `RobotConfig.grip_distance_m` of the cup and, if there is one, adds a fixed constraint that keeps
-the box where it was relative to the cup (`tip_T_box` at activation). While held, the cup and the box do not
+is within `RobotConfig.grip_distance_m` of the cup's face and, if there is one, adds a fixed constraint that
+keeps the box where it was relative to the cup (`tip_T_box` at activation). The cup link is the whole
+30 cm tool: a box pushed against its side is not sucked on (one that the tool dragged along from the
+container once was, instead of the box under the cup, and was carried off and flung out of the cell). While held, the cup and the box do not
 collide with each other (their contact would fight the constraint). Deactivation removes the constraint.
 """
 from typing import Optional, Sequence
@@ -15,6 +17,9 @@ from tapnet_sim.robot import Robot
 
 HOLD_FORCE_N = 200.0
 """Largest force the constraint applies (N): ample for light cartons, finite so a stuck box cannot explode."""
+FACE_DEPTH_M = 0.005
+"""How far up the tool from its tip a box's nearest point may touch and still be on the cup's face (m):
+the lip of a bellows cup; above it is the tool's side."""
 
 
 class SuctionGripper:
@@ -44,12 +49,14 @@ class SuctionGripper:
         if self.holding:
             return self.held_box
         robot, client = self.robot, self.robot.client
+        tip_T_world = np.linalg.inv(robot.world_T_tip())
         nearest, nearest_distance = None, np.inf
         for box_id, body in enumerate(self.box_bodies):
             points = p.getClosestPoints(robot.body, body, robot.config.robot.grip_distance_m,
                                         linkIndexA=robot.cup_link, physicsClientId=client)
             for point in points:
-                if point[8] < nearest_distance:
+                on_face = (tip_T_world[:3, :3] @ np.asarray(point[5]) + tip_T_world[:3, 3])[2] >= -FACE_DEPTH_M
+                if on_face and point[8] < nearest_distance:
                     nearest, nearest_distance = box_id, point[8]
         if nearest is None:
             return None

@@ -38,7 +38,7 @@ from rclpy.action import ActionClient
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from tapnet_interfaces.action import ExecutePickPlace
-from tapnet_interfaces.msg import CellState, GroundTruth, MeasuredBoxes, PlacedBox, SourceScene
+from tapnet_interfaces.msg import CellState, ContainerState, GroundTruth, MeasuredBoxes, PlacedBox, SourceScene
 from tapnet_interfaces.srv import Capture, CheckGrasps, GetNextPick, PresentHeldBox, ResetScene, SwapContainer
 from tapnet_perception.held_box import measure_held_box
 from tapnet_perception.measured_boxes import up_face
@@ -46,6 +46,7 @@ from tapnet_perception.nodes.convert import LATCHED, box_arrays, detected_box, i
     pose_to_matrix, set_vector, stamp_ns
 from tapnet_perception.rgbd import RgbdFrame
 
+from ..container_check import unseen_placements
 from ..settings import Target
 from . import episode
 from ..decision import matching_axes, sizes_in_units
@@ -116,8 +117,10 @@ class OrchestratorNode(Node):
         self.recorded_events = [t for t in param("recorded_events", "").split(",") if t]
         self.scene: SourceScene | None = None
         self.truth: GroundTruth | None = None
+        self.container: ContainerState | None = None
         self.create_subscription(SourceScene, "source_scene", self.on_scene, LATCHED)
         self.create_subscription(GroundTruth, "sim/ground_truth", self.on_truth, LATCHED)
+        self.create_subscription(ContainerState, "container_state", self.on_container, LATCHED)
         self.cell_pub = self.create_publisher(CellState, "cell_state", LATCHED)
         self.measured_pub = self.create_publisher(MeasuredBoxes, "measured_boxes", LATCHED)
         self.measured = MeasuredBoxes()
@@ -140,6 +143,9 @@ class OrchestratorNode(Node):
 
     def on_truth(self, msg):
         self.truth = msg
+
+    def on_container(self, msg):
+        self.container = msg
 
     # ---- plumbing --------------------------------------------------------------------------------------
     @contextmanager
@@ -388,6 +394,28 @@ class OrchestratorNode(Node):
                             time.monotonic() + 10 * self.timeout_s)
         return outcome.result.success, outcome.result.message, outcome.result.failed_at_pick
 
+    def unseen(self, records, container: int, stamp) -> list[int] | None:
+        """Pick indices of ``container``'s placements in ``records`` that the container camera's frame captured
+        at ``stamp`` does not show at their slots (:mod:`tapnet_policy.container_check`); None when it gave no
+        height map of that container (a frame it refused), so nothing could be checked."""
+        try:
+            with self.phase("perceive"):
+                state = self.wait_latest("container", stamp)
+        except TimeoutError:
+            return None
+        if state.container_index != container:
+            return None
+        return unseen_placements(records, container, np.asarray(state.heightmap).reshape(state.length, state.width))
+
+    def open_next_container(self, cell: CellState, k: int) -> None:
+        """Swap an empty container in and make it the one that takes boxes (multi settings)."""
+        cell.open_container += 1
+        cell.containers_opened = cell.open_container + 1
+        with self.phase("swap"):
+            self.call(self.swap, SwapContainer.Request(container_index=cell.open_container), "sim/swap_container")
+        self.publish_cell(cell)
+        emit("container_opened", episode=k, container=cell.open_container)
+
     # ---- episodes --------------------------------------------------------------------------------------
     def run(self) -> list[dict]:
         while not (self.executor_client.wait_for_server(timeout_sec=1.0) and self.policy.wait_for_service(timeout_sec=1.0)):
@@ -427,7 +455,7 @@ class OrchestratorNode(Node):
             truth = self.wait_latest("truth", reset.stamp)
         stamp, excluded, grasps, failures, records, retries = reset.stamp, set(), set(), [], [], 0
         max_attempts, max_plan_failures = 3 * len(truth.boxes), MAX_PLAN_FAILURES_PER_BOX * len(truth.boxes)
-        attempts, plan_failures, status = 0, 0, "done"
+        attempts, plan_failures, status, unchecked, disturbed = 0, 0, "done", 0, 0
         # untaken: grasps the arm cannot take where the boxes lie (check_grasps); unpicked: grasps whose plan
         # failed before the box left the source; grasps: those whose plan failed later. Perceived ids hold for
         # one capture, so the last two are cleared with every capture
@@ -487,13 +515,7 @@ class OrchestratorNode(Node):
                     status = f"stuck: the arm can pick none of the {len(scene.boxes)} boxes left"
                     break
                 if self.target.multi and opened:
-                    cell.open_container += 1
-                    cell.containers_opened = cell.open_container + 1
-                    with self.phase("swap"):
-                        self.call(self.swap, SwapContainer.Request(container_index=cell.open_container),
-                                  "sim/swap_container")
-                    self.publish_cell(cell)
-                    emit("container_opened", episode=k, container=cell.open_container)
+                    self.open_next_container(cell, k)
                     excluded, grasps, unpicked, stamp = set(), set(), set(), self.capture_stamp()
                     continue
                 status = "done" if not self.target.multi else f"stuck: {reply.message}"
@@ -507,16 +529,37 @@ class OrchestratorNode(Node):
             else:
                 attempts += 1
             if success:
-                records.append((plan.container_index, len(records), plan.packing_state, tuple(plan.slot_corner),
-                                tuple(plan.slot_extent)))
-                cell.placements.append(PlacedBox(container_index=plan.container_index, packing_state=plan.packing_state,
-                                                 corner=list(plan.slot_corner), extent=list(plan.slot_extent),
-                                                 size=plan.box_size, pick_index=len(records) - 1))
-                self.publish_cell(cell)
                 self.forget(plan)
-                emit("placed", episode=k, pick=len(records), box=plan.box_id, container=plan.container_index,
-                     decision_ms=round(reply.decision_ms, 2))
                 excluded, grasps, unpicked, retries = set(), set(), set(), 0
+                placement = (plan.container_index, len(records), plan.packing_state, tuple(plan.slot_corner),
+                             tuple(plan.slot_extent))
+                stamp = self.capture_stamp()
+                unseen = self.unseen(records + [placement], plan.container_index, stamp)
+                unchecked += unseen is None
+                if unseen is not None and placement[1] in unseen:  # not recorded: the model keeps the slot free
+                    failures.append(f"placement unseen: box {plan.box_id} is not at its slot {placement[3]} in "
+                                    f"container {plan.container_index} after '{message}'")
+                    emit("placement_unseen", episode=k, box=plan.box_id, container=plan.container_index)
+                else:
+                    records.append(placement)
+                    cell.placements.append(PlacedBox(container_index=plan.container_index,
+                                                     packing_state=plan.packing_state, corner=list(plan.slot_corner),
+                                                     extent=list(plan.slot_extent), size=plan.box_size,
+                                                     pick_index=placement[1]))
+                    self.publish_cell(cell)
+                    emit("placed", episode=k, pick=len(records), box=plan.box_id, container=plan.container_index,
+                         decision_ms=round(reply.decision_ms, 2))
+                if lost := [pick for pick in unseen or () if pick != placement[1]]:
+                    disturbed += 1
+                    failures.append(f"container {plan.container_index} disturbed: the boxes of picks {lost} are no "
+                                    "longer at their slots")
+                    emit("container_disturbed", episode=k, container=plan.container_index, picks=lost)
+                    if not self.target.multi:
+                        status = f"stuck: {failures[-1]}"
+                        break
+                    self.open_next_container(cell, k)  # its model is wrong: pack nothing more on it
+                    stamp = self.capture_stamp()
+                continue
             else:
                 failures.append(message)
                 emit("pick_failed", episode=k, box=plan.box_id, reason=message)
@@ -541,7 +584,8 @@ class OrchestratorNode(Node):
         result = episode.episode_result(records, locations, cell.containers_opened, self.container_size, true_units,
                                         self.target.multi)
         result.update(episode=k, status=status, attempts=attempts, plan_failures=plan_failures,
-                      grasps_out_of_take=out_of_take, failures=failures,
+                      grasps_out_of_take=out_of_take, failures=failures, containers_disturbed=disturbed,
+                      placements_unchecked=unchecked,
                       packed_in_truth=int((locations >= 0).sum()), left_in_source=int((locations == -1).sum()),
                       dropped=int((locations == -2).sum()), wall_s=round(time.monotonic() - start, 2))
         if self.out_dir:
