@@ -435,3 +435,15 @@ def test_plan_pick_place__a_neighbour_perceived_into_the_target_does_not_stop_it
     monkeypatch.setattr(planner_module, "cleared_of", lambda ob, target, depth_m, gap_m: ob)
     kept = planner.plan_pick_place([target, neighbour], 0, 4, 1, *slot, q_home)
     assert isinstance(kept, PlanFailure) and "with box 1" in kept.reason
+
+
+def test_plan_pick_place__boxes_packed_in_the_container_are_obstacles(planner, q_home):
+    """A packed box beside the slot is lowered past; one in the slot blocks the place."""
+    units = 0.004
+    corner, extent = np.round(SLOT_CORNER / units), np.round(SLOT_EXTENT / units)
+    beside = planner.layout.packed_obstacles([(0, corner + [extent[0], 0, 0], [30, 30, 60])], units)
+    plan = planner.plan_pick_place([TARGET], 0, 4, 1, SLOT_CORNER, SLOT_EXTENT, q_home, beside)
+    assert isinstance(plan, PickPlacePlan), plan
+    in_slot = planner.layout.packed_obstacles([(3, corner, [30, 30, 20])], units)
+    result = planner.plan_pick_place([TARGET], 0, 4, 1, SLOT_CORNER, SLOT_EXTENT, q_home, in_slot)
+    assert isinstance(result, PlanFailure) and "packed box 3" in result.reason, result

@@ -102,3 +102,11 @@ class CellLayout:
                 _box("container wall -y", (cx, cy - w, cz), (cx + lx, cy, top)),
                 _box("container wall +y", (cx, cy + ly, cz), (cx + lx, cy + ly + w, top))]
         return out
+
+    def packed_obstacles(self, slots, metres_per_unit: float) -> list[Obstacle]:
+        """The boxes packed in the container as obstacles, one per ``(pick, corner, extent)`` slot (grid units
+        of the container frame): fixed like its walls, at the extents the cell packed them in."""
+        origin = np.asarray(self.container_min_corner, float)
+        return [_box(f"packed box {pick}", origin + np.asarray(corner, float) * metres_per_unit,
+                     origin + (np.asarray(corner, float) + np.asarray(extent, float)) * metres_per_unit)
+                for pick, corner, extent in slots]

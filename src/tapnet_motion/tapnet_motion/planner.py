@@ -40,6 +40,7 @@ radians, times seconds from the start of the plan.
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -192,11 +193,14 @@ class MotionPlanner:
         self._static = layout.obstacles()
 
     def plan_pick_place(self, boxes: list[SceneBox], box_id: int, state: int, side: int,
-                        min_corner_m, extent_m, q_start: np.ndarray) -> PickPlacePlan | PlanFailure:
+                        min_corner_m, extent_m, q_start: np.ndarray,
+                        packed: Sequence[Obstacle] = ()) -> PickPlacePlan | PlanFailure:
         """Plan moving box ``box_id`` from the scene into its slot in packing state ``state``.
 
         ``side`` (+-1) picks the face along the state's vertical axis; ``min_corner_m`` and ``extent_m``
-        (3,) give the slot in the container frame; ``q_start`` (6,) is where the arm rests now. Tries the
+        (3,) give the slot in the container frame; ``q_start`` (6,) is where the arm rests now; ``packed``
+        are the boxes already in the container (``CellLayout.packed_obstacles``), fixed like its walls: the
+        arm coming out of the container on a joint line once swept two of them out. Tries the
         tool's four turns about the grasp axis, and for each up to ``ik_branches`` elbow-up IK branches
         (nearest the start first), the whole chain on one branch; a branch without IK at every key pose is
         dropped before any collision check. Returns the first collision-free chain; on failure the reason
@@ -210,7 +214,7 @@ class MotionPlanner:
         if isinstance(taken, PlanFailure):
             return taken
         target, grasp = taken
-        scene = self._scene(boxes, target, grasp)
+        scene = self._scene(boxes, target, grasp, packed)
         leaving = self._leaving(scene, q_start)
         failures: list[PlanFailure] = []
         ik_failures: list[PlanFailure] = []
@@ -281,7 +285,8 @@ class MotionPlanner:
         reason = self.kin.ik(self.base_T_world @ grasp.world_T_tool, q_start).reason
         return PlanFailure(f"no IK for the pick pose: {reason}", infeasible=True)
 
-    def _scene(self, boxes: list[SceneBox], target: SceneBox, grasp: Grasp) -> "PlanScene":
+    def _scene(self, boxes: list[SceneBox], target: SceneBox, grasp: Grasp,
+               packed: Sequence[Obstacle] = ()) -> "PlanScene":
         """The obstacles around ``target`` taken by ``grasp``: the cell's and the other boxes at the size
         margin (and at detected sizes), each cut back clear of the target beyond the margins where perception
         put it more than ``slide_depth_m`` into it (``cleared_of``), with those the target nearly touches
@@ -292,8 +297,9 @@ class MotionPlanner:
         gap = margin + self.config.line_tolerance_m
         others = [cleared_of(Obstacle(f"box {b.id}", b.world_T_box, np.asarray(b.size_m, dtype=float)), target_detected,
                              self.config.slide_depth_m, gap) for b in boxes if b.id != target.id]
-        scene = PlanScene(self._static + [Obstacle(ob.name, ob.world_T_box, ob.size_m + margin) for ob in others],
-                          self._static + others,
+        static = self._static + list(packed)
+        scene = PlanScene(static + [Obstacle(ob.name, ob.world_T_box, ob.size_m + margin) for ob in others],
+                          static + others,
                           Obstacle(name, target.world_T_box, grasp.size_m),
                           target_detected,
                           cup_side_trimmed(name, target.world_T_box, grasp, self.config.grasp),

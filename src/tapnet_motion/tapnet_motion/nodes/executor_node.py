@@ -1,7 +1,8 @@
 """Motion executor node: the ``execute_pick_place`` action (tapnet_interfaces/ExecutePickPlace).
 
 ``mode: plan`` plans the pick and place with ``MotionPlanner.plan_pick_place`` against the latest
-``source_scene`` from the arm's ``joint_states``, then runs it on the arm (``sim/execute_trajectory``) with the
+``source_scene`` and the boxes the latched ``cell_state`` packed in the open container, from the arm's
+``joint_states``, then runs it on the arm (``sim/execute_trajectory``) with the
 vacuum (``sim/suction``, std_srvs/SetBool) switched between the parts. ``mode: teleport`` asks the simulator
 to put the box at its planned resting pose (``sim/teleport_box``). Feedback names the phase; a cancel stops
 between trajectory pieces. The ``check_grasps`` service (tapnet_interfaces/CheckGrasps) lists the faces of
@@ -21,7 +22,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool
 from tapnet_interfaces.action import ExecutePickPlace, ExecuteTrajectory
-from tapnet_interfaces.msg import SourceScene
+from tapnet_interfaces.msg import CellState, SourceScene
 from tapnet_interfaces.srv import CheckGrasps, TeleportBox
 
 from ..cell import CellLayout
@@ -75,13 +76,15 @@ class ExecutorNode(Node):
         self.sample_hz = self.declare_parameter("sample_hz", 250.0).value
         corner = tuple(self.declare_parameter("container_min_corner", [-0.2, 0.32, 0.76]).value)
         cup = self.declare_parameter("cup_length_m", 0.30).value
-        layout = CellLayout(container_min_corner=corner)
+        self.layout = layout = CellLayout(container_min_corner=corner)
         self.planner = MotionPlanner(layout, PlannerConfig.for_tool(cup, self.declare_parameter("cup_radius_m", 0.02).value))
         self.scene: SourceScene | None = None
+        self.cell: CellState | None = None
         self.q: np.ndarray | None = None
         group = ReentrantCallbackGroup()
         self.create_subscription(SourceScene, "source_scene", self.on_scene, LATCHED, callback_group=group)
         self.create_subscription(JointState, "joint_states", self.on_joints, 10, callback_group=group)
+        self.create_subscription(CellState, "cell_state", self.on_cell, LATCHED, callback_group=group)
         self.arm = TurnTakingActionClient(self, ExecuteTrajectory, "sim/execute_trajectory", callback_group=group)
         self.suction = self.create_client(SetBool, "sim/suction", callback_group=group)
         self.teleport = self.create_client(TeleportBox, "sim/teleport_box", callback_group=group)
@@ -95,6 +98,16 @@ class ExecutorNode(Node):
 
     def on_joints(self, msg: JointState):
         self.q = np.array(msg.position, float)
+
+    def on_cell(self, msg: CellState):
+        self.cell = msg
+
+    def packed(self):
+        """The boxes the cell packed in the open container, as the planner's obstacles."""
+        cell = self.cell
+        slots = [] if cell is None else [(p.pick_index, p.corner, p.extent) for p in cell.placements
+                                         if p.container_index == cell.open_container]
+        return self.layout.packed_obstacles(slots, self.metres_per_unit)
 
     def on_check_grasps(self, request, response):
         scene, q = self.scene, self.q
@@ -158,7 +171,7 @@ class ExecutorNode(Node):
         corner_m = np.asarray(plan.slot_corner, float) * self.metres_per_unit
         extent_m = np.asarray(plan.slot_extent, float) * self.metres_per_unit
         chain = self.planner.plan_pick_place(boxes, plan.box_id, plan.packing_state, plan.grasp_side, corner_m,
-                                             extent_m, q)
+                                             extent_m, q, self.packed())
         if isinstance(chain, PlanFailure):
             return False, f"plan: {chain.reason}", None, chain.at_pick
         names = [seg.name for seg in chain.segments]
