@@ -31,6 +31,11 @@ from . import convert
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 CALL_TIMEOUT_S = 60.0
+Outcome = ExecutePickPlace.Result
+TELEPORT_OUTCOMES = {TeleportBox.Response.INACTIVE: Outcome.ERROR, TeleportBox.Response.NO_BOX: Outcome.NO_BOX,
+                     TeleportBox.Response.COVERED: Outcome.COVERED,
+                     TeleportBox.Response.FACE_BLOCKED: Outcome.FACE_BLOCKED}
+"""The goal's outcome when the simulator refuses a teleport, by its refusal."""
 
 
 class Canceled(Exception):
@@ -137,32 +142,37 @@ class ExecutorNode(Node):
         result = ExecutePickPlace.Result()
         try:
             run = self.teleported if self.mode == "teleport" else self.planned
-            result.success, result.message, placed, result.failed_at_pick = run(goal_handle)
+            result.outcome, result.message, placed, result.failed_at_pick = run(goal_handle)
+            result.success = result.outcome == Outcome.PLACED
             if placed is not None:
                 result.placed_pose = convert.matrix_to_pose(placed)
         except Canceled as why:
             goal_handle.canceled()
-            result.message = f"canceled: {why}"
+            result.outcome, result.message = Outcome.ERROR, f"canceled: {why}"
             return result
         except Exception as error:  # report, never crash the cell
-            result.success, result.message = False, f"executor error: {type(error).__name__}: {error}"
+            result.success, result.outcome = False, Outcome.ERROR
+            result.message = f"executor error: {type(error).__name__}: {error}"
         goal_handle.succeed() if result.success else goal_handle.abort()
         return result
 
     def teleported(self, goal_handle):
+        """(outcome, message, placed world_T_box or None, failed at the pick) of the simulator's teleport."""
         plan = goal_handle.request.plan
         self.feedback(goal_handle, "transfer", 0.5)
         request = TeleportBox.Request(tip_pose=plan.pick_pose, pick_pose=plan.box_pose, size=plan.box_size,
                                       place_pose=plan.placed_box_pose)
         reply = self.wait(self.teleport.call_async(request), "sim/teleport_box")
         self.feedback(goal_handle, "retreat", 1.0)
-        placed = convert.pose_to_matrix(reply.placed_pose) if reply.success else None
-        return reply.success, "placed" if reply.success else f"teleport: {reply.message}", placed, not reply.success
+        if not reply.success:
+            return TELEPORT_OUTCOMES.get(reply.refusal, Outcome.ERROR), f"teleport: {reply.message}", None, True
+        return Outcome.PLACED, "placed", convert.pose_to_matrix(reply.placed_pose), False
 
     def planned(self, goal_handle):
+        """(outcome, message, placed world_T_box or None, failed at the pick) of the planned pick and place."""
         plan, scene, q = goal_handle.request.plan, self.scene, self.q
         if scene is None or q is None:
-            return False, "plan: no source scene or joint state received yet", None, False
+            return Outcome.NO_MOTION, "plan: no source scene or joint state received yet", None, False
         # The box to move as the plan has it (its side and state refer to that pose: a re-measured box's
         # measured pose, whose axes need not be the perceived ones), its neighbours as perceived.
         target = SceneBox(plan.box_id, convert.pose_to_matrix(plan.box_pose), convert.vector(plan.box_size))
@@ -173,7 +183,7 @@ class ExecutorNode(Node):
         chain = self.planner.plan_pick_place(boxes, plan.box_id, plan.packing_state, plan.grasp_side, corner_m,
                                              extent_m, q, self.packed())
         if isinstance(chain, PlanFailure):
-            return False, f"plan: {chain.reason}", None, chain.at_pick
+            return Outcome.NO_MOTION, f"plan: {chain.reason}", None, chain.at_pick
         names = [seg.name for seg in chain.segments]
         durations = [seg.duration_s for seg in chain.segments]
         sampled = chain.sample(self.sample_hz)
@@ -184,7 +194,7 @@ class ExecutorNode(Node):
                                   float(t[0]), float(sampled.t_s[-1]))
             collisions += [f"{c} ({what})" for c in reply.collisions]
             if not reply.success:
-                return False, f"execution ({what}): {reply.message}", None, False
+                return Outcome.EXECUTION_FAILED, f"execution ({what}): {reply.message}", None, False
             if what == "to grasp":
                 self.feedback(goal_handle, "grasp", float(t[-1] / sampled.t_s[-1]))
                 held = self.wait(self.suction.call_async(SetBool.Request(data=True)), "sim/suction")
@@ -194,12 +204,13 @@ class ExecutorNode(Node):
                     times, q_back = convert.back_out(names, durations, sampled.t_s, sampled.q)
                     self.run_part(goal_handle, convert.joint_trajectory(times, q_back), names, durations,
                                   float(t[-1]), float(sampled.t_s[-1]), phase="retreat")
-                    return False, f"execution: suction did not hold the box ({held.message})", None, False
+                    return (Outcome.EXECUTION_FAILED, f"execution: suction did not hold the box ({held.message})",
+                            None, False)
             elif what == "holding":
                 self.feedback(goal_handle, "release", float(t[-1] / sampled.t_s[-1]))
                 self.wait(self.suction.call_async(SetBool.Request(data=False)), "sim/suction")
         message = "placed" + (f" with {len(collisions)} contacts: {'; '.join(collisions[:3])}" if collisions else "")
-        return True, message, chain.world_T_box_placed, False
+        return Outcome.PLACED, message, chain.world_T_box_placed, False
 
     def run_part(self, goal_handle, trajectory, names, durations, t0: float, total: float, phase: str = ""):
         """Execute one part on the arm, turning its progress into phase feedback (``phase``, else the chain's

@@ -58,15 +58,15 @@ EVENT = "CELL_EVENT "
 MAX_PLAN_FAILURES_PER_BOX = 10
 """An episode gives up after this many grasps per source box without a motion plan (nothing moved by them,
 so they are not pick attempts): beyond it the exclusions only cycle."""
-PLAN_FAILED, TELEPORT_FAILED = "plan:", "teleport:"
-"""Failure messages after which the source is as it was, so the policy is asked again on the same scene: the
-motion planner found no motion for the plan's grasp (out of reach, the arm blocked at the pick, ...), so the
-box is asked for by another grasp and left out once every grasp failed; the teleport found no box where the
-plan's cup would meet one, or another box lying on it, so that box is left out."""
-FACE_BLOCKED = "in the gripper's way at that face"
-"""What a teleport failure says when another box stands where the gripper needs room at the face the plan
-takes (the sim's ``blocked``): only that grasp is left out, as after a plan that failed at the pick; the box
-may still be taken by another face."""
+Outcome = ExecutePickPlace.Result
+GRASP_FAILED = (Outcome.NO_MOTION, Outcome.FACE_BLOCKED)
+"""Execution outcomes after which the source is as it was and only that grasp fails: the motion planner found
+no motion for it (out of reach, the arm blocked at the pick, ...), or another box stands where the gripper
+needs room at the face it takes. The policy is asked again on the same scene for another grasp (the box by
+another face, or another box)."""
+BOX_REFUSED = (Outcome.NO_BOX, Outcome.COVERED)
+"""Outcomes after which the source is as it was and the box cannot be taken by any face: no box where the
+plan's cup would meet one, or another box lying on it. That box is left out."""
 
 
 SAME_BOX_M = 0.002
@@ -389,10 +389,10 @@ class OrchestratorNode(Node):
         goal = ExecutePickPlace.Goal(plan=plan)
         handle = self.wait(self.on_executor(self.executor_client.send_goal_async, goal), "goal reply")
         if not handle.accepted:
-            return False, "executor refused the goal", False
+            return Outcome.ERROR, "executor refused the goal", False
         outcome = self.wait(self.on_executor(handle.get_result_async), "execute_pick_place",
                             time.monotonic() + 10 * self.timeout_s)
-        return outcome.result.success, outcome.result.message, outcome.result.failed_at_pick
+        return outcome.result.outcome, outcome.result.message, outcome.result.failed_at_pick
 
     def unseen(self, records, container: int, stamp) -> list[int] | None:
         """Pick indices of ``container``'s placements in ``records`` that the container camera's frame captured
@@ -521,18 +521,18 @@ class OrchestratorNode(Node):
                 status = "done" if not self.target.multi else f"stuck: {reply.message}"
                 break
             with self.phase("execute"):
-                success, message, at_pick = self.execute(plan)
+                outcome, message, at_pick = self.execute(plan)
             self.get_logger().info(f"episode {k}, box {plan.box_id} to container {plan.container_index} at "
-                                   f"{list(plan.slot_corner)}: {message}")
-            if message.startswith(PLAN_FAILED):
+                                   f"{[int(v) for v in plan.slot_corner]}: {message}")
+            if outcome == Outcome.NO_MOTION:
                 plan_failures += 1
             else:
                 attempts += 1
-            if success:
+            if outcome == Outcome.PLACED:
                 self.forget(plan)
                 excluded, grasps, unpicked, retries = set(), set(), set(), 0
-                placement = (plan.container_index, len(records), plan.packing_state, tuple(plan.slot_corner),
-                             tuple(plan.slot_extent))
+                placement = (plan.container_index, len(records), plan.packing_state,
+                             tuple(int(v) for v in plan.slot_corner), tuple(int(v) for v in plan.slot_extent))
                 stamp = self.capture_stamp()
                 unseen = self.unseen(records + [placement], plan.container_index, stamp)
                 unchecked += unseen is None
@@ -563,11 +563,11 @@ class OrchestratorNode(Node):
             else:
                 failures.append(message)
                 emit("pick_failed", episode=k, box=plan.box_id, reason=message)
-                if message.startswith(PLAN_FAILED) or FACE_BLOCKED in message:  # that grasp fails; another may not
+                if outcome in GRASP_FAILED:
                     (unpicked if at_pick else grasps).add((plan.box_id, self.perceived_axis(scene, plan)))
                     continue
                 self.forget(plan)
-                if message.startswith(TELEPORT_FAILED):
+                if outcome in BOX_REFUSED:
                     excluded.add(plan.box_id)
                     continue
                 excluded, grasps, unpicked = set(), set(), set()

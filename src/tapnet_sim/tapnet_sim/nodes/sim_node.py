@@ -198,15 +198,16 @@ class SimNode(LifecycleNode):
     def on_teleport_box(self, request, response):
         response.box_id = -1
         if not self.active:
-            response.success, response.message = False, "sim is not active"
+            response.success, response.message, response.refusal = False, "sim is not active", response.INACTIVE
             return response
         scene = self.cell.scene
         truth = scene.boxes()
         world_T_perceived = pose_to_matrix(request.pick_pose)
         world_T_tip = pose_to_matrix(request.tip_pose)
         box_id, why = self.box_under_cup(world_T_tip)
-        if box_id < 0 or (why := self.blocked(box_id, world_T_tip)):
-            response.success, response.message = False, why
+        refusal, why = (response.NO_BOX, why) if box_id < 0 else self.blocked(box_id, world_T_tip)
+        if refusal != response.TAKEN:
+            response.success, response.message, response.refusal = False, why, refusal
             return response
         target = teleport.teleport_target(truth[box_id].world_T_box, world_T_perceived,
                                           pose_to_matrix(request.place_pose), truth[box_id].size_m,
@@ -242,15 +243,17 @@ class SimNode(LifecycleNode):
             return -1, f"{where} meets {what}, which is not a box in the source"
         return box_id, ""
 
-    def blocked(self, box_id: int, world_T_tip: np.ndarray) -> str:
-        """Why a gripper cannot take source box ``box_id`` with its cup at ``world_T_tip`` ("" when it can): a
-        box resting on it, or one in the access volume of the face the cup takes (``teleport.ACCESS_DEPTH_M``)."""
-        scene = self.cell.scene
+    def blocked(self, box_id: int, world_T_tip: np.ndarray) -> tuple[int, str]:
+        """(TeleportBox refusal, why) of a gripper taking source box ``box_id`` with its cup at ``world_T_tip``
+        (TAKEN, "" when it can): a box resting on it (COVERED), or one in the access volume of the face the
+        cup takes (FACE_BLOCKED, ``teleport.ACCESS_DEPTH_M``)."""
+        scene, refusal = self.cell.scene, TeleportBox.Response
         if others := scene.lying_on(box_id):
-            return f"box {box_id} cannot be taken: box {', '.join(map(str, others))} lies on it"
+            return refusal.COVERED, f"box {box_id} cannot be taken: box {', '.join(map(str, others))} lies on it"
         if others := scene.in_the_way(box_id, -world_T_tip[:3, 2], teleport.ACCESS_DEPTH_M, teleport.ACCESS_TOLERANCE_M):
-            return f"box {box_id} cannot be taken: box {', '.join(map(str, others))} in the gripper's way at that face"
-        return ""
+            return refusal.FACE_BLOCKED, (f"box {box_id} cannot be taken: box {', '.join(map(str, others))} in the "
+                                          "gripper's way at that face")
+        return refusal.TAKEN, ""
 
     def on_present_held_box(self, request, response):
         response.box_id = -1
@@ -259,7 +262,9 @@ class SimNode(LifecycleNode):
             return response
         world_T_tip = pose_to_matrix(request.tip_pose)
         box_id, why = self.box_under_cup(world_T_tip)
-        if box_id < 0 or (why := self.blocked(box_id, world_T_tip)):  # showing a box to the camera is a pick
+        if box_id >= 0:  # showing a box to the camera is a pick
+            _, why = self.blocked(box_id, world_T_tip)
+        if why:
             response.success, response.message = False, why
             return response
         frame, held_tip = self.cell.show_held_box(box_id, world_T_tip, self.rng)
