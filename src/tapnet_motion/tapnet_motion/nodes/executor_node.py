@@ -20,6 +20,7 @@ from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
 from std_srvs.srv import SetBool
 from tapnet_interfaces.action import ExecutePickPlace, ExecuteTrajectory
 from tapnet_interfaces.msg import CellState, SourceScene
@@ -85,11 +86,15 @@ class ExecutorNode(Node):
         self.planner = MotionPlanner(layout, PlannerConfig.for_tool(cup, self.declare_parameter("cup_radius_m", 0.02).value))
         self.scene: SourceScene | None = None
         self.cell: CellState | None = None
+        self.vacuum_held = False
+        """The vacuum switch (``sim/vacuum_held``) says the cup holds a box: a goal canceled or failed while
+        holding one leaves it so, the box in the cup wherever the arm stopped."""
         self.q: np.ndarray | None = None
         group = ReentrantCallbackGroup()
         self.create_subscription(SourceScene, "source_scene", self.on_scene, LATCHED, callback_group=group)
         self.create_subscription(JointState, "joint_states", self.on_joints, 10, callback_group=group)
         self.create_subscription(CellState, "cell_state", self.on_cell, LATCHED, callback_group=group)
+        self.create_subscription(Bool, "sim/vacuum_held", self.on_vacuum, LATCHED, callback_group=group)
         self.arm = TurnTakingActionClient(self, ExecuteTrajectory, "sim/execute_trajectory", callback_group=group)
         self.suction = self.create_client(SetBool, "sim/suction", callback_group=group)
         self.teleport = self.create_client(TeleportBox, "sim/teleport_box", callback_group=group)
@@ -106,6 +111,9 @@ class ExecutorNode(Node):
 
     def on_cell(self, msg: CellState):
         self.cell = msg
+
+    def on_vacuum(self, msg: Bool):
+        self.vacuum_held = msg.data
 
     def packed(self):
         """The boxes the cell packed in the open container, as the planner's obstacles."""
@@ -173,6 +181,9 @@ class ExecutorNode(Node):
         plan, scene, q = goal_handle.request.plan, self.scene, self.q
         if scene is None or q is None:
             return Outcome.NO_MOTION, "plan: no source scene or joint state received yet", None, False
+        if self.vacuum_held:  # the next grasp would "hold" that box again and carry it to this plan's slot
+            return (Outcome.ERROR, "the vacuum holds a box from a goal that did not finish, where the arm stopped: "
+                    "take it off and vent the vacuum (sim/suction false) first", None, False)
         # The box to move as the plan has it (its side and state refer to that pose: a re-measured box's
         # measured pose, whose axes need not be the perceived ones), its neighbours as perceived.
         target = SceneBox(plan.box_id, convert.pose_to_matrix(plan.box_pose), convert.vector(plan.box_size))

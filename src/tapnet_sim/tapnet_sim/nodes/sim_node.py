@@ -5,7 +5,8 @@ camera's ``<camera>_camera/color/image_raw`` (rgb8), ``<camera>_camera/depth/ima
 ``<camera>_camera/camera_info`` with sensor-data QoS, the latched ``<camera>_camera/pose`` (world_T_camera,
 OpenCV frame) and the evaluation-only latched ``sim/ground_truth``; ``joint_states`` at ``joint_state_hz``.
 It serves the arm as the ``sim/execute_trajectory`` action and the vacuum as ``sim/suction``
-(std_srvs/SetBool), and the cell as ``sim/reset_scene``, ``sim/capture``, ``sim/teleport_box`` and
+(std_srvs/SetBool), whose switch it publishes latched on ``sim/vacuum_held`` (std_msgs/Bool: a box is held,
+as a vacuum gripper's pressure switch tells), and the cell as ``sim/reset_scene``, ``sim/capture``, ``sim/teleport_box`` and
 ``sim/swap_container``, and ``sim/present_held_box`` (the measuring camera's view of a box as if lifted
 by the suction tip, for re-measuring its hidden extent in teleport mode). With ``autostart`` it configures and activates itself.
 
@@ -28,7 +29,7 @@ from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from sensor_msgs.msg import CameraInfo, Image, JointState
-from std_msgs.msg import Header
+from std_msgs.msg import Bool, Header
 from std_srvs.srv import SetBool
 from tapnet_interfaces.action import ExecuteTrajectory
 from tapnet_interfaces.msg import GroundTruth
@@ -84,6 +85,7 @@ class SimNode(LifecycleNode):
             self.pubs[f"{camera}/pose"] = self.create_lifecycle_publisher(PoseStamped, f"{camera}_camera/pose", LATCHED)
         self.pubs["truth"] = self.create_lifecycle_publisher(GroundTruth, "sim/ground_truth", LATCHED)
         self.pubs["joints"] = self.create_lifecycle_publisher(JointState, "joint_states", 10)
+        self.pubs["vacuum"] = self.create_lifecycle_publisher(Bool, "sim/vacuum_held", LATCHED)
         group = ReentrantCallbackGroup()
         for srv_type, name, callback in ((ResetScene, "sim/reset_scene", self.on_reset_scene),
                                          (Capture, "sim/capture", self.on_capture),
@@ -104,6 +106,7 @@ class SimNode(LifecycleNode):
     def on_activate(self, state) -> TransitionCallbackReturn:
         result = super().on_activate(state)
         self.sim.call(self.publish_frames)
+        self.publish_vacuum()
         return result
 
     def on_cleanup(self, state) -> TransitionCallbackReturn:
@@ -120,6 +123,9 @@ class SimNode(LifecycleNode):
         return self.cell is not None and self.pubs["joints"].is_activated
 
     # ---- publishing ------------------------------------------------------------------------------------
+    def publish_vacuum(self):
+        self.pubs["vacuum"].publish(Bool(data=self.cell.suction.holding))
+
     def publish_joints(self):
         if not self.active:
             return
@@ -174,6 +180,7 @@ class SimNode(LifecycleNode):
         scene = self.cell.scene
         if self.cell.suction.holding:
             self.cell.suction.deactivate()
+            self.publish_vacuum()
         scene.remove_boxes()
         self.cell.robot.reset(np.asarray(self.cell.config.robot.home_q_rad))
         self.rng = np.random.default_rng(request.seed)
@@ -297,6 +304,7 @@ class SimNode(LifecycleNode):
         else:
             released = suction.deactivate()
             response.success, response.message = True, f"released box {released}"
+        self.publish_vacuum()
         return response
 
     # ---- arm -------------------------------------------------------------------------------------------
