@@ -140,6 +140,8 @@ def test_ros_cell__excluded_grasps_are_not_planned(probe):
     side = seen["no_top_grasps"]
     assert side["status"] == 0 and side["box_id"] in (0, 1) and side["grasp_axis"] in (0, 1)
     assert seen["all_excluded"]["status"] == 1 and "3 excluded" in seen["all_excluded"]["message"]
+    minus_x = seen["only_minus_x"]
+    assert (minus_x["status"], minus_x["grasp_axis"], minus_x["grasp_side"]) == (0, 0, -1)
 
 
 def test_ros_cell__the_executor_lists_the_faces_the_arm_cannot_take(probe):
@@ -154,26 +156,31 @@ def test_ros_cell__the_executor_lists_the_faces_the_arm_cannot_take(probe):
     assert not seen["check_stale"]["success"] and "scene 7 asked, 1 held" in seen["check_stale"]["message"]
 
 
-def test_untakeable_axes__a_grasp_axis_is_excluded_only_when_neither_face_can_be_taken():
-    from tapnet_policy.nodes.orchestrator_node import untakeable_axes
+def test_grasp_exclusions__faces_the_arm_cannot_take_are_left_out_face_by_face():
+    from tapnet_policy.nodes.orchestrator_node import both_faces, grasp_exclusions, untakeable_faces
 
-    assert untakeable_axes([4, 4, 4, 5], [2, 0, 0, 1], [-1, 1, -1, 1]) == {(4, 0)}
+    faces = untakeable_faces([4, 4, 4, 5], [2, 0, 0, 1], [-1, 1, -1, 1])
+    assert faces == {(4, 2, -1), (4, 0, 1), (4, 0, -1), (5, 1, 1)}
+    assert grasp_exclusions(faces | both_faces({(6, 2)})) == {
+        "exclude_grasp_box_ids": [4, 4, 4, 5, 6, 6], "exclude_grasp_axes": [0, 0, 2, 1, 2, 2],
+        "exclude_grasp_sides": [-1, 1, -1, 1, -1, 1]}
 
 
-def test_can_pick_any__a_new_container_helps_only_a_box_the_arm_can_still_pick_by_some_axis():
+def test_can_pick_any__a_new_container_helps_only_a_box_the_arm_can_still_pick_by_some_face():
     import numpy as np
     from tapnet_interfaces.msg import SourceScene
     from tapnet_perception.nodes.convert import detected_box
-    from tapnet_policy.nodes.orchestrator_node import can_pick_any
+    from tapnet_policy.nodes.orchestrator_node import both_faces, can_pick_any
 
     scene = SourceScene(boxes=[detected_box(i, (0.1, 0.1, 0.1), np.eye(4)) for i in (3, 8)])
-    every_axis_of_3 = {(3, 0), (3, 1), (3, 2)}
-    assert can_pick_any(scene, every_axis_of_3 | {(8, 0), (8, 2)})
-    assert not can_pick_any(scene, every_axis_of_3 | {(8, 0), (8, 1), (8, 2)})
+    every_face_of_3 = both_faces({(3, 0), (3, 1), (3, 2)})
+    assert can_pick_any(scene, every_face_of_3 | both_faces({(8, 0), (8, 2)}))
+    assert can_pick_any(scene, every_face_of_3 | both_faces({(8, 0), (8, 2)}) | {(8, 1, 1)})
+    assert not can_pick_any(scene, every_face_of_3 | both_faces({(8, 0), (8, 1), (8, 2)}))
 
 
 @pytest.mark.parametrize("case, status", [("stale", 2), ("unknown_box", 3), ("bad_size", 3), ("bad_pose", 3),
-                                          ("unpaired_grasps", 3)])
+                                          ("unpaired_grasps", 3), ("unpaired_sides", 3)])
 def test_ros_cell__malformed_or_stale_requests_get_an_error_status(probe, case, status):
     _, seen = probe
     assert seen[case]["status"] == status and seen[case]["message"]
@@ -229,7 +236,8 @@ def probe_main(out: str) -> None:
             rclpy.spin_until_future_complete(node, future, timeout_sec=20)
             r = future.result()
             return {"status": r.status, "message": r.message, "box_id": r.plan.box_id,
-                    "slot_corner": [int(v) for v in r.plan.slot_corner], "grasp_axis": r.plan.grasp_axis}
+                    "slot_corner": [int(v) for v in r.plan.slot_corner], "grasp_axis": r.plan.grasp_axis,
+                    "grasp_side": r.plan.grasp_side}
 
         check = node.create_client(CheckGrasps, "check_grasps")
         assert check.wait_for_service(timeout_sec=60)
@@ -250,6 +258,10 @@ def probe_main(out: str) -> None:
                 "unpaired_grasps": ask(exclude_grasp_box_ids=[0, 1], exclude_grasp_axes=[2]),
                 # no box by its top: the cup takes one by a side face; box 2 not at all
                 "no_top_grasps": ask(exclude_box_ids=[2], exclude_grasp_box_ids=[0, 1], exclude_grasp_axes=[2, 2]),
+                # every face but the -X side faces: the cup takes one of those
+                "only_minus_x": ask(exclude_grasp_box_ids=[0, 0, 0, 1, 1, 1, 2, 2, 2],
+                                    exclude_grasp_axes=[0, 1, 2] * 3, exclude_grasp_sides=[1, 0, 0] * 3),
+                "unpaired_sides": ask(exclude_grasp_box_ids=[0, 1], exclude_grasp_axes=[2, 2], exclude_grasp_sides=[1]),
                 "all_excluded": ask(exclude_grasp_box_ids=[0, 0, 0, 1, 1, 1, 2, 2, 2],
                                     exclude_grasp_axes=[0, 1, 2] * 3)}
         bad = GetNextPick.Request(scene_sequence=1, only_box_id=1)

@@ -6,7 +6,7 @@ the arm can pick none of the boxes left (another container would not help them).
 
 Before the policy is asked about a scene, the motion executor says which faces of its boxes the arm cannot
 take where they lie (``check_grasps``: out of reach, the tool or arm in a wall or a neighbour), and the
-policy is asked for none of those grasps (``exclude_grasp_box_ids``/``exclude_grasp_axes``). A failed
+policy is asked for none of those faces (``exclude_grasp_box_ids``/``_axes``/``_sides``). A failed
 execution is reported and the policy is asked for another box (``exclude_box_ids``), a failed motion plan
 for another grasp (that box by another face, or another box); a policy that is down or restarting is
 waited for. With ``measure_held``, a chosen box
@@ -74,23 +74,33 @@ SAME_BOX_M = 0.002
 measured pose, passed along, so any tolerance would do; another box is centimetres away."""
 
 
-def grasp_exclusions(grasps: set[tuple[int, int]]) -> dict:
-    """GetNextPick request fields excluding ``grasps``, (box id, perceived local axis) pairs."""
-    pairs = sorted(grasps)
-    return {"exclude_grasp_box_ids": [box for box, _ in pairs], "exclude_grasp_axes": [axis for _, axis in pairs]}
+def grasp_exclusions(faces: set[tuple[int, int, int]]) -> dict:
+    """GetNextPick request fields excluding ``faces``, (box id, perceived local axis, side +-1) triples."""
+    ordered = sorted(faces)
+    return {"exclude_grasp_box_ids": [box for box, _, _ in ordered],
+            "exclude_grasp_axes": [axis for _, axis, _ in ordered],
+            "exclude_grasp_sides": [side for _, _, side in ordered]}
 
 
-def untakeable_axes(box_ids, axes, sides) -> set[tuple[int, int]]:
-    """(box id, local axis) pairs of a CheckGrasps answer's faces (pairwise ``box_ids``, ``axes``,
-    ``sides``) whose both sides the arm cannot take: GetNextPick excludes a grasp by its axis, both faces."""
-    faces = {(int(box), int(axis), int(side)) for box, axis, side in zip(box_ids, axes, sides)}
-    return {(box, axis) for box, axis, side in faces if side == 1 and (box, axis, -1) in faces}
+def both_faces(grasps: set[tuple[int, int]]) -> set[tuple[int, int, int]]:
+    """The faces of (box id, local axis) grasps, both sides: a grasp whose plan failed is left out by its
+    axis (the other face would turn the box the same way, and the failure is often the box's place)."""
+    return {(box, axis, side) for box, axis in grasps for side in (1, -1)}
 
 
-def can_pick_any(scene: SourceScene, blocked: set[tuple[int, int]]) -> bool:
-    """Whether some box of ``scene`` has a grasp axis not ``blocked`` ((box id, local axis) pairs the arm
+def untakeable_faces(box_ids, axes, sides) -> set[tuple[int, int, int]]:
+    """(box id, local axis, side) faces of a CheckGrasps answer (pairwise ``box_ids``, ``axes``, ``sides``).
+    Left out face by face: a box's side faces along one axis can look away from the arm (out of reach) and
+    at it. Left out by their axis only when neither could be taken, as before the sixteenth session, 15 of
+    the 40 grasps without a motion in an arm benchmark had no IK at the pick; the two looked into were the
+    far face of an axis whose near face the arm could take."""
+    return {(int(box), int(axis), int(side)) for box, axis, side in zip(box_ids, axes, sides)}
+
+
+def can_pick_any(scene: SourceScene, blocked: set[tuple[int, int, int]]) -> bool:
+    """Whether some box of ``scene`` has a face not ``blocked`` ((box id, local axis, side) faces the arm
     cannot take or failed to pick by): only such a box can gain from another container."""
-    return any((box.id, axis) not in blocked for box in scene.boxes for axis in range(3))
+    return any((box.id, axis, side) not in blocked for box in scene.boxes for axis in range(3) for side in (1, -1))
 
 
 def emit(kind: str, **fields) -> None:
@@ -226,8 +236,8 @@ class OrchestratorNode(Node):
         self.cell_pub.publish(state)
 
     def ask(self, sequence: int, excluded: set[int], request: GetNextPick.Request | None = None,
-            grasps: set[tuple[int, int]] = frozenset()):
-        """GetNextPick (``request``, or any box but ``excluded`` by any grasp but ``grasps``, (box id, local
+            grasps: set[tuple[int, int, int]] = frozenset()):
+        """GetNextPick (``request``, or any box but ``excluded`` by any face but ``grasps``, (box id, local
         axis) pairs), waiting out a policy that is down or restarting (POLICY_ERROR, no service)."""
         request = request or GetNextPick.Request(scene_sequence=sequence, only_box_id=-1,
                                                  exclude_box_ids=sorted(excluded), **grasp_exclusions(grasps))
@@ -243,8 +253,8 @@ class OrchestratorNode(Node):
                 return reply
             time.sleep(0.2)
 
-    def untakeable(self, scene: SourceScene) -> set[tuple[int, int]]:
-        """(box id, local axis) grasps of ``scene`` the arm cannot take (``check_grasps``), waiting until
+    def untakeable(self, scene: SourceScene) -> set[tuple[int, int, int]]:
+        """(box id, local axis, side) faces of ``scene`` the arm cannot take (``check_grasps``), waiting until
         the executor holds the scene; none (and a warning) if it does not answer within ``timeout_s``."""
         deadline = time.monotonic() + self.timeout_s
         while True:
@@ -253,14 +263,14 @@ class OrchestratorNode(Node):
             except TimeoutError:
                 reply = None
             if reply is not None and reply.success:
-                return untakeable_axes(reply.box_ids, reply.axes, reply.sides)
+                return untakeable_faces(reply.box_ids, reply.axes, reply.sides)
             if time.monotonic() > deadline:
                 self.get_logger().warn(f"check_grasps on scene {scene.sequence}: "
                                        f"{reply.message if reply else 'no answer'}; asking for any grasp")
                 return set()
             time.sleep(0.05)
 
-    def measured_plan(self, sequence: int, box, world_T_tip_pick: np.ndarray, grasps: set[tuple[int, int]]):
+    def measured_plan(self, sequence: int, box, world_T_tip_pick: np.ndarray, grasps: set[tuple[int, int, int]]):
         """(plan, "", False) for perceived ``box`` (a DetectedBox) measured as held by a tip at
         ``world_T_tip_pick``, by none of ``grasps`` (``ask``'s), or (None, why, box_refused): ``box_refused``
         when the measured box fits nowhere, else the tip's grasp failed (it could not be shown or measured).
@@ -310,7 +320,7 @@ class OrchestratorNode(Node):
         self.remember(measured.size, matrix_to_pose(world_T_box))
         return measured.size, world_T_box, ""
 
-    def measure_free(self, scene: SourceScene, avoided: set[tuple[int, int]]) -> list[str]:
+    def measure_free(self, scene: SourceScene, avoided: set[tuple[int, int, int]]) -> list[str]:
         """Measure held every box of ``scene`` that nothing lies on and whose extent is uncertain (and could
         fit), by its top, unless that grasp is ``avoided`` or was measured from before this episode (a
         measurement that perception could not match to the box's detection is not repeated); the failures.
@@ -319,9 +329,9 @@ class OrchestratorNode(Node):
         the chosen box alone measured, the others' guessed extents steer the choice (in the cell a search at
         the container openings gained 0.03 C with true boxes, nothing with perceived ones)."""
         failures = []
-        for box_id, up_axis, tip in self.worth_measuring(scene, set()):
+        for box_id, up_axis, up_side, tip in self.worth_measuring(scene, set()):
             where = tuple(np.round(tip[:3, 3], 2))
-            if (box_id, up_axis) in avoided or where in self.measured_tips:
+            if (box_id, up_axis, up_side) in avoided or where in self.measured_tips:
                 continue
             self.measured_tips.add(where)
             _, _, why = self.measure(box_id, tip)
@@ -329,8 +339,8 @@ class OrchestratorNode(Node):
                 failures.append(why)
         return failures
 
-    def worth_measuring(self, scene: SourceScene, skip: set[int]) -> list[tuple[int, int, np.ndarray]]:
-        """(box id, its upward local axis, the tip pose on its top) of each box of ``scene`` worth measuring
+    def worth_measuring(self, scene: SourceScene, skip: set[int]) -> list[tuple[int, int, int, np.ndarray]]:
+        """(box id, its upward local axis and side, the tip pose on its top) of each box of ``scene`` worth measuring
         held (``held_measure.worth_measuring``), highest first."""
         ids, sizes_m, poses = box_arrays(scene.boxes)
         mb = [(e.src, e.dst) for e in scene.edges if e.kind == held_measure.MB]
@@ -339,8 +349,8 @@ class OrchestratorNode(Node):
         for box_id in held_measure.worth_measuring(ids, sizes_m, poses, [b.uncertain for b in scene.boxes], mb,
                                                   container_m, skip):
             index = int(np.flatnonzero(ids == box_id)[0])
-            chosen.append((int(box_id), up_face(poses[index])[0],
-                           held_measure.top_tip_pose(poses[index], sizes_m[index])))
+            up_axis, up_side = up_face(poses[index])
+            chosen.append((int(box_id), up_axis, up_side, held_measure.top_tip_pose(poses[index], sizes_m[index])))
         return chosen
 
     @staticmethod
@@ -354,10 +364,10 @@ class OrchestratorNode(Node):
         world_T_perceived = pose_to_matrix(self.perceived(scene, plan.box_id).pose)
         return int(matching_axes(pose_to_matrix(plan.box_pose), world_T_perceived)[plan.grasp_axis])
 
-    def measure_uncertain(self, scene: SourceScene, skip: set[int], grasps: set[tuple[int, int]]):
+    def measure_uncertain(self, scene: SourceScene, skip: set[int], grasps: set[tuple[int, int, int]]):
         """(plan, failures, unshown) for the first box not in ``skip`` that its uncertain extent may have kept
-        out and that, measured, the policy can place by none of ``grasps``; plan None when there is none. Boxes
-        whose top grasp is among ``grasps`` are not tried; ``unshown`` holds the (box, top axis) grasps that
+        out and that, measured, the policy can place by none of ``grasps`` (faces); plan None when there is
+        none. Boxes whose top face is among ``grasps`` are not tried; ``unshown`` holds the (box, top axis) grasps that
         could not show their box (the sim refuses to lift a box another lies on: until the scene changes, so
         would the next try).
 
@@ -365,8 +375,8 @@ class OrchestratorNode(Node):
         not change size in a fresh capture, and excluded they made the episode capture and measure them all
         again (up to ``max_scene_retries`` times) before each container opening."""
         failures, unshown = [], set()
-        for box_id, up_axis, tip in self.worth_measuring(scene, skip):
-            if (box_id, up_axis) in grasps:
+        for box_id, up_axis, up_side, tip in self.worth_measuring(scene, skip):
+            if (box_id, up_axis, up_side) in grasps:
                 continue
             plan, why, box_refused = self.measured_plan(scene.sequence, self.perceived(scene, box_id), tip, grasps)
             if plan is not None:
@@ -456,8 +466,8 @@ class OrchestratorNode(Node):
         stamp, excluded, grasps, failures, records, retries = reset.stamp, set(), set(), [], [], 0
         max_attempts, max_plan_failures = 3 * len(truth.boxes), MAX_PLAN_FAILURES_PER_BOX * len(truth.boxes)
         attempts, plan_failures, status, unchecked, disturbed = 0, 0, "done", 0, 0
-        # untaken: grasps the arm cannot take where the boxes lie (check_grasps); unpicked: grasps whose plan
-        # failed before the box left the source; grasps: those whose plan failed later. Perceived ids hold for
+        # untaken: faces the arm cannot take where the boxes lie (check_grasps); unpicked: grasps (box, axis)
+        # whose plan failed before the box left the source; grasps: those whose plan failed later. Perceived ids hold for
         # one capture, so the last two are cleared with every capture
         checked, untaken, unpicked, out_of_take = None, set(), set(), 0
         while True:
@@ -471,7 +481,7 @@ class OrchestratorNode(Node):
                 with self.phase("check"):
                     checked, untaken = scene.sequence, self.untakeable(scene)
                 out_of_take += len(untaken)
-            avoided = grasps | untaken | unpicked
+            avoided = both_faces(grasps | unpicked) | untaken
             if self.measure_held and self.measure_free_boxes:
                 before = len(self.measured.boxes)
                 failures += self.measure_free(scene, avoided)
@@ -511,7 +521,7 @@ class OrchestratorNode(Node):
                     stamp = self.capture_stamp()
                     continue
                 opened = any(r[0] == cell.open_container for r in records)
-                if self.target.multi and opened and not can_pick_any(scene, untaken | unpicked):
+                if self.target.multi and opened and not can_pick_any(scene, untaken | both_faces(unpicked)):
                     status = f"stuck: the arm can pick none of the {len(scene.boxes)} boxes left"
                     break
                 if self.target.multi and opened:

@@ -70,16 +70,21 @@ class Scene:
 
 
 def excluded_grasps(request, ids: np.ndarray) -> np.ndarray | None:
-    """``(n, 3)`` bool: the request's excluded boxes (every axis) and grasps (box id, local axis) over the
-    scene's ``ids``; ids not in the scene are ignored. None when the grasp lists do not pair up."""
-    boxes, axes = list(request.exclude_grasp_box_ids), list(request.exclude_grasp_axes)
-    if len(boxes) != len(axes) or any(axis > 2 for axis in axes):
+    """``(n, 3, 2)`` bool, ``[box, local axis, side]`` (side 0 the face at -axis, 1 at +axis): the faces of
+    the request's excluded boxes (every face) and grasps (box id, local axis, and the side when given, else
+    both) over the scene's ``ids``; ids not in the scene are ignored. None when the grasp lists do not pair
+    up or name an axis or side that does not exist."""
+    boxes, axes, sides = (list(request.exclude_grasp_box_ids), list(request.exclude_grasp_axes),
+                          list(request.exclude_grasp_sides))
+    if len(boxes) != len(axes) or any(axis > 2 for axis in axes) or (sides and len(sides) != len(boxes)) \
+            or any(side not in (-1, 0, 1) for side in sides):
         return None
-    excluded = np.repeat(np.isin(ids, np.asarray(request.exclude_box_ids, dtype=np.int64))[:, None], 3, axis=1)
+    excluded = np.zeros((len(ids), 3, 2), bool)
+    excluded[np.isin(ids, np.asarray(request.exclude_box_ids, dtype=np.int64))] = True
     row = {int(box_id): k for k, box_id in enumerate(ids)}
-    for box_id, axis in zip(boxes, axes):
+    for box_id, axis, side in zip(boxes, axes, sides or [0] * len(boxes)):
         if box_id in row:
-            excluded[row[box_id], axis] = True
+            excluded[row[box_id], axis, [0, 1] if side == 0 else [(side + 1) // 2]] = True
     return excluded
 
 
@@ -168,22 +173,24 @@ class PolicyNode(Node):
             prec = decision.released(prec, held)
         excluded = excluded_grasps(request, ids)
         if excluded is None:
-            return (Response.INVALID_REQUEST, f"exclude_grasp_box_ids ({len(request.exclude_grasp_box_ids)}) and "
-                    f"exclude_grasp_axes ({len(request.exclude_grasp_axes)}) must pair up, axes 0-2")
-        if held is not None:  # exclusions name the perceived frame's axes; the held box is planned in its measured one
-            excluded[held] = excluded[held][decision.matching_axes(poses[held], scene.poses[held])]
-        faces = decision.graspable_faces(prec, poses, sizes_m, self.source_area)
+            return (Response.INVALID_REQUEST, f"exclude_grasp_box_ids ({len(request.exclude_grasp_box_ids)}), "
+                    f"exclude_grasp_axes ({len(request.exclude_grasp_axes)}) and exclude_grasp_sides "
+                    f"({len(request.exclude_grasp_sides)}, or none) must pair up, axes 0-2, sides -1, 0, 1")
+        if held is not None:  # exclusions name the perceived frame's axes and sides; the held box is planned in its
+            # measured frame, whose sides need not match the perceived ones: only a whole axis left out carries over
+            excluded[held] = excluded[held].all(axis=-1)[decision.matching_axes(poses[held], scene.poses[held])][:, None]
+        faces = decision.graspable_faces(prec, poses, sizes_m, self.source_area) & ~excluded
         records = [(p.container_index, p.pick_index, p.packing_state, p.corner, p.extent) for p in cell.placements]
         try:
             decision.restore(self.env, decision.sizes_in_units(sizes_m, self.metres_per_unit, self.clearance_m), prec,
                              decision.placements_by_container(records, cell.open_container),
-                             decision.state_filter(faces, excluded, held, any_grasp))
+                             decision.state_filter(faces, excluded.all(axis=-1), held, any_grasp))
         except ValueError as error:
             return Response.INVALID_REQUEST, f"scene cannot be packed: {error}"
         chosen = decision.decide(self.env, self.policy, faces, poses)
         if chosen is None:
             return (Response.NO_FEASIBLE_PLACEMENT,
-                    f"no box of {len(ids)} ({int(excluded.all(axis=1).sum())} excluded, "
+                    f"no box of {len(ids)} ({int(excluded.all(axis=(1, 2)).sum())} excluded, "
                     f"{len(self.env.unpackable)} perceived "
                     f"larger than the container) fits container {cell.open_container}")
         self.fill_plan(plan, chosen, int(ids[chosen.index]), sizes_m[chosen.index], poses[chosen.index])
