@@ -594,7 +594,7 @@ class OrchestratorNode(Node):
         result = episode.episode_result(records, locations, cell.containers_opened, self.container_size, true_units,
                                         self.target.multi)
         result.update(episode=k, status=status, attempts=attempts, plan_failures=plan_failures,
-                      grasps_out_of_take=out_of_take, failures=failures, containers_disturbed=disturbed,
+                      faces_out_of_take=out_of_take, failures=failures, containers_disturbed=disturbed,
                       placements_unchecked=unchecked,
                       packed_in_truth=int((locations >= 0).sum()), left_in_source=int((locations == -1).sum()),
                       dropped=int((locations == -2).sum()), wall_s=round(time.monotonic() - start, 2))
