@@ -84,7 +84,8 @@ def grasp_exclusions(faces: set[tuple[int, int, int]]) -> dict:
 
 def both_faces(grasps: set[tuple[int, int]]) -> set[tuple[int, int, int]]:
     """The faces of (box id, local axis) grasps, both sides: a grasp whose plan failed is left out by its
-    axis (the other face would turn the box the same way, and the failure is often the box's place)."""
+    axis, as before faces were left out one by one (its failure may lie at the slot, which the other face of
+    the axis reaches in the same orientation)."""
     return {(box, axis, side) for box, axis in grasps for side in (1, -1)}
 
 
@@ -238,7 +239,7 @@ class OrchestratorNode(Node):
     def ask(self, sequence: int, excluded: set[int], request: GetNextPick.Request | None = None,
             grasps: set[tuple[int, int, int]] = frozenset()):
         """GetNextPick (``request``, or any box but ``excluded`` by any face but ``grasps``, (box id, local
-        axis) pairs), waiting out a policy that is down or restarting (POLICY_ERROR, no service)."""
+        axis, side) faces), waiting out a policy that is down or restarting (POLICY_ERROR, no service)."""
         request = request or GetNextPick.Request(scene_sequence=sequence, only_box_id=-1,
                                                  exclude_box_ids=sorted(excluded), **grasp_exclusions(grasps))
         deadline = time.monotonic() + self.timeout_s
@@ -367,8 +368,8 @@ class OrchestratorNode(Node):
     def measure_uncertain(self, scene: SourceScene, skip: set[int], grasps: set[tuple[int, int, int]]):
         """(plan, failures, unshown) for the first box not in ``skip`` that its uncertain extent may have kept
         out and that, measured, the policy can place by none of ``grasps`` (faces); plan None when there is
-        none. Boxes whose top face is among ``grasps`` are not tried; ``unshown`` holds the (box, top axis) grasps that
-        could not show their box (the sim refuses to lift a box another lies on: until the scene changes, so
+        none. Boxes whose top face is among ``grasps`` are not tried; ``unshown`` holds the (box, top axis)
+        grasps that could not show their box (the sim refuses to lift a box another lies on: until the scene changes, so
         would the next try).
 
         The boxes measured and found to fit nowhere are not excluded from the scene: a box measured held does
