@@ -533,8 +533,11 @@ class OrchestratorNode(Node):
                 break
             with self.phase("execute"):
                 outcome, message, at_pick = self.execute(plan)
-            self.get_logger().info(f"episode {k}, box {plan.box_id} to container {plan.container_index} at "
-                                   f"{[int(v) for v in plan.slot_corner]}: {message}")
+            self.get_logger().info(f"episode {k}, box {plan.box_id} (state {plan.packing_state}, grasp axis "
+                                   f"{plan.grasp_axis} side {plan.grasp_side}, size "
+                                   f"{np.round([plan.box_size.x, plan.box_size.y, plan.box_size.z], 3).tolist()} m) "
+                                   f"to container {plan.container_index} at {[int(v) for v in plan.slot_corner]} "
+                                   f"extent {[int(v) for v in plan.slot_extent]}: {message}")
             if outcome == Outcome.NO_MOTION:
                 plan_failures += 1
             else:
