@@ -38,7 +38,7 @@ def probe_main(out: str) -> None:
     from std_srvs.srv import SetBool
     from tapnet_interfaces.action import ExecutePickPlace
     from tapnet_interfaces.msg import CellState, GroundTruth, SourceScene
-    from tapnet_interfaces.srv import GetNextPick, ResetScene
+    from tapnet_interfaces.srv import CheckGrasps, GetNextPick, ResetScene
     from tapnet_perception.nodes.convert import LATCHED
 
     env = ros_support.ros_env()
@@ -73,12 +73,20 @@ def probe_main(out: str) -> None:
         scene = SourceScene(sequence=1, boxes=list(latest["truth"].boxes))
         node.create_publisher(SourceScene, "source_scene", LATCHED).publish(scene)
         node.create_publisher(CellState, "cell_state", LATCHED).publish(CellState(status="running"))
-        time.sleep(1.0)
         ids = [b.id for b in scene.boxes]  # laid out axis-aligned: a top grasp is along local Z
-        reply = call(node.create_client(GetNextPick, "get_next_pick"),
-                     GetNextPick.Request(scene_sequence=1, only_box_id=-1, exclude_grasp_box_ids=ids + ids,
-                                         exclude_grasp_axes=[0] * len(ids) + [1] * len(ids)))
+        policy = node.create_client(GetNextPick, "get_next_pick")
+        for _ in range(300):  # until the policy holds the latched scene and cell state (STALE_SCENE, POLICY_ERROR)
+            reply = call(policy, GetNextPick.Request(scene_sequence=1, only_box_id=-1, exclude_grasp_box_ids=ids + ids,
+                                                     exclude_grasp_axes=[0] * len(ids) + [1] * len(ids)))
+            if reply.status not in (GetNextPick.Response.STALE_SCENE, GetNextPick.Response.POLICY_ERROR):
+                break
+            time.sleep(0.1)
         seen = {"plan_status": int(reply.status), "ERROR": int(ExecutePickPlace.Result.ERROR)}
+        check = node.create_client(CheckGrasps, "check_grasps")
+        for _ in range(300):  # until the executor holds the scene and a joint state
+            if call(check, CheckGrasps.Request(scene_sequence=1)).success:
+                break
+            time.sleep(0.1)
         executor = ActionClient(node, ExecutePickPlace, "execute_pick_place")
         assert executor.wait_for_server(timeout_sec=60)
         phases = []
