@@ -55,7 +55,7 @@ def test_ros_cell__episodes_pack_every_box_once_despite_a_policy_restart(cell_ru
 
 def test_ros_cell__bag_reads_back_with_types_counts_and_contents(cell_run):
     from rosbags.rosbag2 import Reader
-    from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+    from tapnet_policy.nodes.bag import typestore_of
 
     out, summary = cell_run
     packed = [e["packed"] for e in summary["episodes"]]
@@ -66,9 +66,7 @@ def test_ros_cell__bag_reads_back_with_types_counts_and_contents(cell_run):
         assert types["source_camera/depth/image_raw"] == "sensor_msgs/msg/Image"
         # one chosen pick per packed box at least (a box that tumbled out while dropping is never picked)
         assert counts["source_scene"] >= BOXES and counts["chosen_pick/markers"] >= sum(packed), (counts, packed)
-        store = get_typestore(Stores.ROS2_JAZZY)
-        for c in reader.connections:
-            store.register(get_types_from_msg(c.msgdef.data, c.msgtype))
+        store = typestore_of(reader)
         last = None
         for connection, _, raw in reader.messages([c for c in reader.connections if c.topic == "cell_state"]):
             last = store.deserialize_cdr(raw, connection.msgtype)
@@ -388,12 +386,10 @@ def scenes_with_measurements(bag: Path):
     Revisions are gathered first: the recorder may receive a scene before the MeasuredBoxes message it
     applied (two publishers), so the bag's order says nothing about which came first."""
     from rosbags.rosbag2 import Reader
-    from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+    from tapnet_policy.nodes.bag import typestore_of
 
-    store = get_typestore(Stores.ROS2_JAZZY)
     with Reader(bag) as reader:
-        for c in reader.connections:
-            store.register(get_types_from_msg(c.msgdef.data, c.msgtype))
+        store = typestore_of(reader)
         messages = lambda topic: [store.deserialize_cdr(raw, c.msgtype)  # noqa: E731
                                   for c, _, raw in reader.messages([c for c in reader.connections if c.topic == topic])]
         revisions = {0: [], **{msg.revision: list(msg.boxes) for msg in messages("measured_boxes")}}

@@ -18,10 +18,10 @@ import sys
 
 import numpy as np
 from rosbags.rosbag2 import Reader
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-from scipy.spatial.transform import Rotation
 
+from tapnet_perception.nodes.convert import pose_to_matrix, stamp_ns
 from tapnet_policy.container_check import unseen_placements
+from tapnet_policy.nodes.bag import typestore_of
 
 CONTAINER_MIN_CORNER = np.array([-0.2, 0.32, 0.76])
 """World position of the container's inner corner (m), as in ``config/cell.yaml``."""
@@ -29,16 +29,11 @@ TOP_TOLERANCE_UNITS, CORNER_TOLERANCE_UNITS = 5, 8
 """How far a true box may sit from its planned top and footprint corner and still be in its slot."""
 
 
-def stamp_of(msg) -> int:
-    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-
-
 def true_extent_units(box, metres_per_unit: float) -> tuple[np.ndarray, np.ndarray]:
     """Lower and upper corner (grid units, container frame) of a true box's axis-aligned bounds."""
-    q = box.pose.orientation
-    rotation = Rotation.from_quat([q.x, q.y, q.z, q.w]).as_matrix()
-    half = np.abs(rotation) @ (np.array([box.size.x, box.size.y, box.size.z]) / 2)
-    centre = np.array([box.pose.position.x, box.pose.position.y, box.pose.position.z]) - CONTAINER_MIN_CORNER
+    world_T_box = pose_to_matrix(box.pose)
+    half = np.abs(world_T_box[:3, :3]) @ (np.array([box.size.x, box.size.y, box.size.z]) / 2)
+    centre = world_T_box[:3, 3] - CONTAINER_MIN_CORNER
     return (centre - half) / metres_per_unit, (centre + half) / metres_per_unit
 
 
@@ -51,12 +46,9 @@ def in_slot(box, placement, metres_per_unit: float) -> bool:
 
 def agreement(bag: str) -> dict[str, int]:
     """Counts of checks by (seen or unseen) x (in slot or not) over one bag."""
-    store = get_typestore(Stores.ROS2_JAZZY)
     counts = {"seen_in_slot": 0, "unseen_in_slot": 0, "seen_not_in_slot": 0, "unseen_not_in_slot": 0}
     with Reader(bag) as reader:
-        for connection in reader.connections:
-            if connection.msgtype.startswith("tapnet_interfaces/"):
-                store.register(get_types_from_msg(connection.msgdef.data, connection.msgtype))
+        store = typestore_of(reader)
         topics = ("cell_state", "container_state", "sim/ground_truth")
         cell, truth, locations, pick_box = None, None, None, {}
         for connection, _, raw in reader.messages([c for c in reader.connections if c.topic in topics]):
@@ -71,7 +63,7 @@ def agreement(bag: str) -> dict[str, int]:
                     left = np.flatnonzero((now != locations) & (locations == -1))
                     pick_box.setdefault(len(cell.placements) - 1, msg.boxes[left[0]].id if len(left) else None)
                 locations, truth = now, msg
-            elif cell is not None and truth is not None and stamp_of(msg) >= stamp_of(cell):
+            elif cell is not None and truth is not None and stamp_ns(msg.header.stamp) >= stamp_ns(cell.header.stamp):
                 records = [(p.container_index, p.pick_index, p.packing_state, tuple(p.corner), tuple(p.extent))
                            for p in cell.placements]
                 unseen = unseen_placements(records, msg.container_index,

@@ -82,8 +82,7 @@ class ExecutorNode(Node):
         self.sample_hz = self.declare_parameter("sample_hz", 250.0).value
         corner = tuple(self.declare_parameter("container_min_corner", [-0.2, 0.32, 0.76]).value)
         cup = self.declare_parameter("cup_length_m", 0.30).value
-        self.layout = layout = CellLayout(container_min_corner=corner)
-        self.planner = MotionPlanner(layout, PlannerConfig.for_tool(cup, self.declare_parameter("cup_radius_m", 0.02).value))
+        self.planner = MotionPlanner(CellLayout(container_min_corner=corner), PlannerConfig.for_tool(cup, self.declare_parameter("cup_radius_m", 0.02).value))
         self.scene: SourceScene | None = None
         self.cell: CellState | None = None
         self.vacuum_held = False
@@ -120,7 +119,7 @@ class ExecutorNode(Node):
         cell = self.cell
         slots = [] if cell is None else [(p.pick_index, p.corner, p.extent) for p in cell.placements
                                          if p.container_index == cell.open_container]
-        return self.layout.packed_obstacles(slots, self.metres_per_unit)
+        return self.planner.layout.packed_obstacles(slots, self.metres_per_unit)
 
     def on_check_grasps(self, request, response):
         scene, q = self.scene, self.q

@@ -29,6 +29,15 @@ def typestore_with(msg_dirs: dict[str, Path]):
     return store
 
 
+def typestore_of(reader):
+    """The Jazzy type store plus the message definitions an open bag ``reader`` carries (our own types among
+    them), to deserialize what it holds without a built workspace."""
+    store = get_typestore(Stores.ROS2_JAZZY)
+    for connection in reader.connections:
+        store.register(get_types_from_msg(connection.msgdef.data, connection.msgtype))
+    return store
+
+
 def qos(kind: str) -> Qos:
     """The offered QoS of a topic kind: 'latched' (reliable, transient local, depth 1), 'sensor' (best effort,
     depth 5), 'reliable' (reliable, volatile, depth 5) or 'default' (reliable, volatile, depth 10)."""

@@ -180,17 +180,18 @@ class PolicyNode(Node):
             # measured frame, whose sides need not match the perceived ones: only a whole axis left out carries over
             excluded[held] = excluded[held].all(axis=-1)[decision.matching_axes(poses[held], scene.poses[held])][:, None]
         faces = decision.graspable_faces(prec, poses, sizes_m, self.source_area) & ~excluded
+        excluded_axes = excluded.all(axis=-1)
         records = [(p.container_index, p.pick_index, p.packing_state, p.corner, p.extent) for p in cell.placements]
         try:
             decision.restore(self.env, decision.sizes_in_units(sizes_m, self.metres_per_unit, self.clearance_m), prec,
                              decision.placements_by_container(records, cell.open_container),
-                             decision.state_filter(faces, excluded.all(axis=-1), held, any_grasp))
+                             decision.state_filter(faces, excluded_axes, held, any_grasp))
         except ValueError as error:
             return Response.INVALID_REQUEST, f"scene cannot be packed: {error}"
         chosen = decision.decide(self.env, self.policy, faces, poses)
         if chosen is None:
             return (Response.NO_FEASIBLE_PLACEMENT,
-                    f"no box of {len(ids)} ({int(excluded.all(axis=(1, 2)).sum())} excluded, "
+                    f"no box of {len(ids)} ({int(excluded_axes.all(axis=1).sum())} excluded, "
                     f"{len(self.env.unpackable)} perceived "
                     f"larger than the container) fits container {cell.open_container}")
         self.fill_plan(plan, chosen, int(ids[chosen.index]), sizes_m[chosen.index], poses[chosen.index])
