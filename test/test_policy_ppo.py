@@ -13,6 +13,7 @@ from tapnet_policy.generators import generate, source_layout
 from tapnet_policy.instances import Instance
 from tapnet_policy.network import Actor, NetworkConfig, TapNetPP
 from tapnet_policy.learned import argmax_pair
+from tapnet_policy.metrics import fill_squared
 from tapnet_policy.search import search_pair
 from tapnet_policy.policy_io import load_policy
 from tapnet_policy.settings import Target
@@ -53,6 +54,40 @@ def test_env_pool__episode_rewards_sum_to_the_final_compactness():
     total, final = np.array(finals).T
     np.testing.assert_allclose(total, final, atol=1e-9)
     assert np.all((final > 0.2) & (final <= 1.0))
+
+
+def _finished_episodes(pool, count, seed):
+    """``(return, C)`` of the first ``count`` episodes ``pool`` finishes under seeded random actions."""
+    feats, rng = pool.reset(), np.random.default_rng(seed)
+    sums, finals = np.zeros(len(feats)), []
+    while len(finals) < count:
+        transitions = pool.step(_random_actions(feats, rng))
+        for e, t in enumerate(transitions):
+            sums[e] += t.reward
+            if t.done:
+                finals.append((sums[e], t.final[0]))
+                sums[e] = 0.0
+        feats = [t.features for t in transitions]
+    return np.array(finals[:count]).T
+
+
+def test_fill_squared__mean_squared_fill_of_the_used_containers():
+    assert fill_squared([50, 30, 0], 100) == pytest.approx((0.25 + 0.09) / 2)
+    assert fill_squared([], 100) == 0.0
+
+
+def test_env_pool__fill_squared_returns_rank_packings_that_compactness_ties():
+    single = EnvPool("rand", 8, EnvConfig(target=Target.SINGLE), num_envs=2, num_workers=0, seed=3,
+                     reward="fill-squared")
+    ret, c = _finished_episodes(single, 4, seed=1)
+    np.testing.assert_allclose(ret, c ** 2, atol=1e-9)  # one container: the fill squared
+    multi = EnvPool("rand", 10, EnvConfig(target=Target.MULTI_LAST), num_envs=3, num_workers=0, seed=2,
+                    reward="fill-squared")
+    ret, c = _finished_episodes(multi, 6, seed=0)
+    assert np.all(ret >= c ** 2 - 1e-9) and np.all(ret <= c + 1e-9)
+    assert np.any(ret > c ** 2 + 1e-3)  # unequal fills score above C squared
+    with pytest.raises(ValueError, match="reward 'volume'"):
+        EnvPool("rand", 8, EnvConfig(), num_envs=1, num_workers=0, seed=0, reward="volume")
 
 
 def test_env_pool__a_worker_process_steps_the_same_episodes_as_the_trainer_process():

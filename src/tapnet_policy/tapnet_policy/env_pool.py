@@ -4,10 +4,10 @@ The trainer's main process runs the network on the whole batch; the workers step
 and compute the features of the next state, which is most of the per-step CPU time. Each environment
 packs a fresh random instance every episode, from its own seeded generator.
 
-Reward: the paper's final compactness ``C``, handed out densely as ``C_t - C_{t-1}``, where ``C_t`` is
-the compactness of the episode so far (0 before the first box). The sum telescopes to the final
-``C`` in every target setting, so with ``gamma = 1`` the return is exactly the paper's reward; in the
-single setting each step's reward is the placed box's volume over the container's.
+Reward: a potential of the episode so far, handed out densely as ``R_t - R_{t-1}`` (0 before the first
+box), so with ``gamma = 1`` the return is exactly the final potential. The default potential is the
+paper's compactness ``C`` (:data:`REWARDS`); then in the single setting each step's reward is the
+placed box's volume over the container's.
 """
 from __future__ import annotations
 
@@ -22,6 +22,21 @@ from .env import EnvConfig, TapEnv
 from .features import Features, features
 from .generators import generate, source_layout
 from .instances import Instance
+from .metrics import fill_squared
+
+
+def _compactness(env: TapEnv) -> float:
+    return env.metrics().C
+
+
+def _fill_squared(env: TapEnv) -> float:
+    return fill_squared([c.packed_volume for c in env.containers], env.containers[0].volume)
+
+
+REWARDS = {"compactness": _compactness, "fill-squared": _fill_squared}
+"""The potentials a training can be rewarded by: the paper's final compactness ``C``, or the mean
+squared container fill (:func:`tapnet_policy.metrics.fill_squared`), which in the multi settings
+ranks packings with the same ``N_t``."""
 
 
 @dataclass(frozen=True)
@@ -31,7 +46,7 @@ class Transition:
     features: Features
     """The next state (the first state of a new episode when ``done``)."""
     reward: float
-    """``C_t - C_{t-1}``."""
+    """``R_t - R_{t-1}`` of the reward potential ``R``."""
     done: bool
     """The step ended the episode."""
     final: tuple[float, int, int | None] | None
@@ -42,8 +57,9 @@ class _Envs:
     """The environments of one worker."""
 
     def __init__(self, kind: str, n_boxes: int, config: EnvConfig, seeds: list[tuple[int, ...]],
-                 action: str, expert: str):
+                 action: str, expert: str, reward: str):
         self.kind, self.n_boxes, self.action = kind, n_boxes, action
+        self.potential = REWARDS[reward]
         self.envs = [TapEnv(config) for _ in seeds]
         self.rngs = [np.random.default_rng(list(s)) for s in seeds]
         self.episodes = 0
@@ -71,20 +87,21 @@ class _Envs:
                 out.append(None)
                 continue
             j, k = action
-            before = env.metrics().C
+            before = self.potential(env)
             env.step(j, k)
-            metrics = env.metrics()
+            reward = self.potential(env) - before
             if env.done:
-                out.append(Transition(self._new_episode(e), metrics.C - before, True,
+                metrics = env.metrics()
+                out.append(Transition(self._new_episode(e), reward, True,
                                       (metrics.C, metrics.N_t, metrics.delta_N_t)))
             else:
-                out.append(Transition(features(env, self.action), metrics.C - before, False, None))
+                out.append(Transition(features(env, self.action), reward, False, None))
         return out
 
 
-def _worker(pipe, kind, n_boxes, config, seeds, action, expert) -> None:
+def _worker(pipe, kind, n_boxes, config, seeds, action, expert, reward) -> None:
     torch.set_num_threads(1)
-    envs = _Envs(kind, n_boxes, config, seeds, action, expert)
+    envs = _Envs(kind, n_boxes, config, seeds, action, expert, reward)
     while True:
         command, payload = pipe.recv()
         if command == "close":
@@ -98,14 +115,17 @@ class EnvPool:
     Environment ``e`` draws its instances from ``np.random.default_rng([seed, 7, e])``, so a run is
     reproducible whatever the number of workers. ``action`` is the features' (see
     :data:`tapnet_policy.features.ACTIONS`); ``expert`` names the heuristic of
-    :meth:`expert_actions` (:data:`tapnet_policy.baselines.HEURISTICS`).
+    :meth:`expert_actions` (:data:`tapnet_policy.baselines.HEURISTICS`); ``reward`` the potential the
+    transitions' rewards are steps of (:data:`REWARDS`).
     """
 
     def __init__(self, kind: str, n_boxes: int, config: EnvConfig, num_envs: int, num_workers: int,
-                 seed: int, action: str = "pair", expert: str = "greedy-ems"):
+                 seed: int, action: str = "pair", expert: str = "greedy-ems", reward: str = "compactness"):
+        if reward not in REWARDS:
+            raise ValueError(f"reward {reward!r} is not one of {sorted(REWARDS)}")
         seeds = [(seed, 7, e) for e in range(num_envs)]
         if num_workers == 0:
-            self._local = _Envs(kind, n_boxes, config, seeds, action, expert)
+            self._local = _Envs(kind, n_boxes, config, seeds, action, expert, reward)
             return
         self._local = None
         chunks = np.array_split(np.arange(num_envs), num_workers)
@@ -115,7 +135,7 @@ class EnvPool:
             ours, theirs = context.Pipe()
             proc = context.Process(target=_worker, daemon=True,
                                    args=(theirs, kind, n_boxes, config, [seeds[e] for e in chunk], action,
-                                         expert))
+                                         expert, reward))
             proc.start()
             self._pipes.append(ours)
             self._procs.append(proc)

@@ -8,7 +8,8 @@ noise in every advantage. Packing the same instance several times removes it: ``
 environments get one instance, each samples its own episode from the policy, and an episode's
 advantage is its final ``C`` minus the mean ``C`` of the group's other episodes (the leave-one-out
 baseline of RLOO, Kool et al. 2019; POMO, Kwon et al. 2020, shares a baseline the same way; GRPO,
-Shao et al. 2024, is this with PPO's clipped objective). Every step of an episode gets the
+Shao et al. 2024, is this with PPO's clipped objective). With ``--reward fill-squared`` the episode's
+return, its final mean squared fill, takes the place of ``C``. Every step of an episode gets the
 episode's advantage, so no critic is needed; it is still trained on the returns-to-go so that a
 run can switch back to GAE.
 
@@ -27,7 +28,8 @@ from .features import collate, to_pairs
 
 
 def leave_one_out_advantages(finals: np.ndarray, group_size: int) -> np.ndarray:
-    """Each episode's final ``C`` minus the mean of the other episodes of its group.
+    """Each episode's return (its final ``C`` under the default reward) minus the mean of the other
+    episodes of its group.
 
     ``finals (E,)`` holds groups of ``group_size`` consecutive episodes of one instance each.
     """
@@ -71,12 +73,11 @@ def group_rollout(net, pool: EnvPool, num_envs: int, group_size: int, seed: int,
             feats[e] = t.features
             if t.done:
                 finals[e] = t.final
-    advantages = leave_one_out_advantages(np.array([f[0] for f in finals]), group_size)
+    returns_to_go = [np.cumsum(np.array([s[3] for s in episode])[::-1])[::-1] for episode in steps]
+    advantages = leave_one_out_advantages(np.array([r[0] for r in returns_to_go]), group_size)
     out = {"batch": [], "rows_k": [], "logprobs": [], "advantages": [], "returns": [], "finals": finals}
     for e, episode in enumerate(steps):
-        rewards = np.array([s[3] for s in episode])
-        returns_to_go = np.cumsum(rewards[::-1])[::-1]
-        for (f, row_k, logprob, _), ret in zip(episode, returns_to_go):
+        for (f, row_k, logprob, _), ret in zip(episode, returns_to_go[e]):
             out["batch"].append(f)
             out["rows_k"].append(row_k)
             out["logprobs"].append(logprob)

@@ -2,7 +2,9 @@
 
 The action space is the valid (box state, EMS) pairs only (invalid pairs have probability zero). The
 reward is the paper's final compactness ``C``, handed out as the exactly equivalent telescoping
-``C_t - C_{t-1}`` (see :mod:`tapnet_policy.env_pool`) with ``gamma = 1``. Every episode packs a fresh
+``C_t - C_{t-1}`` (see :mod:`tapnet_policy.env_pool`) with ``gamma = 1``; ``--reward fill-squared``
+rewards the mean squared container fill instead, which the multi settings' ``C`` (a step function of
+``N_t`` once every box is packed) cannot rank. Every episode packs a fresh
 random instance; a fixed seeded validation set is packed with argmax decoding every ``eval_every``
 updates, and the model with the best validation ``C`` is kept as ``best.pt``.
 
@@ -33,7 +35,7 @@ from .bench import run_benchmark
 from .container import PACKING_CORNERS
 from .env import EnvConfig
 from . import expert_iteration
-from .env_pool import EnvPool
+from .env_pool import REWARDS, EnvPool
 from .export import export_actor
 from .features import ACTIONS, collate, flat_actions, to_pairs
 from .group_advantage import group_rollout
@@ -69,8 +71,12 @@ class Args:
     rollout_steps: int = 16
     """Steps per environment per update with ``--advantage gae``; the batch is
     ``num_envs * rollout_steps`` transitions."""
+    reward: str = "compactness"
+    """The final potential the return equals (:data:`tapnet_policy.env_pool.REWARDS`): ``compactness``,
+    the paper's ``C``, or ``fill-squared``, the mean squared container fill. Validation and the best
+    model are judged by ``C`` either way."""
     gamma: float = 1.0
-    """Discount; 1 keeps the return equal to the final ``C``."""
+    """Discount; 1 keeps the return equal to the final potential."""
     gae_lambda: float = 0.95
     """GAE lambda."""
     advantage: str = "gae"
@@ -156,6 +162,8 @@ class Args:
     """After training, export the best actor to this ``.pt`` path and add it to the manifest."""
 
     def __post_init__(self):
+        if self.reward not in REWARDS:
+            raise ValueError(f"--reward {self.reward!r} is not one of {sorted(REWARDS)}")
         if self.advantage not in ADVANTAGES:
             raise ValueError(f"--advantage {self.advantage!r} is not one of {ADVANTAGES}")
         if self.advantage == "group" and (self.group_size < 2 or self.num_envs % self.group_size):
@@ -426,7 +434,7 @@ def train(args: Args, argv: list[str] | None = None) -> dict:
 
     val_set = make_instances(args.source, args.eval_instances, args.boxes, args.eval_seed)
     pool = EnvPool(args.source, args.boxes, args.env_config, args.num_envs,
-                   args.num_workers, args.seed, args.action, args.bc_teacher)
+                   args.num_workers, args.seed, args.action, args.bc_teacher, args.reward)
     try:
         if args.bc_minutes > 0 and not state["bc_done"]:
             behaviour_clone(net, optimizer, pool, args, min(deadline, start + 60 * args.bc_minutes), log)
