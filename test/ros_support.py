@@ -17,7 +17,7 @@ from pathlib import Path
 
 from tapnet_policy.nodes.loopback import GUARD, in_loopback_namespace, ros_env, unavailable, wrapped
 
-__all__ = ["in_loopback_namespace", "ros_env", "run_in_loopback", "run_probe", "report_probe",
+__all__ = ["in_loopback_namespace", "ros_env", "run_in_loopback", "run_probe", "report_probe", "stop",
            "require_loopback_namespace", "require_ros_graph"]
 
 PROBE = "PROBE "
@@ -47,6 +47,20 @@ def run_probe(script: str, tmp_path_factory, timeout_s: float) -> tuple[Path, di
 def report_probe(seen: dict) -> None:
     """Print a probe script's findings for :func:`run_probe`."""
     print(PROBE + json.dumps(seen), flush=True)
+
+
+def stop(processes: list[subprocess.Popen], grace_s: float = 20.0) -> None:
+    """SIGTERM the node processes a probe started, and SIGKILL any still running after ``grace_s``: one
+    left running keeps the probe's output pipe open, and :func:`run_probe` would wait for it until its
+    timeout."""
+    for process in processes:
+        process.terminate()
+    for process in processes:
+        try:
+            process.wait(timeout=grace_s)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
 
 
 def require_loopback_namespace() -> None:

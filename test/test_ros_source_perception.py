@@ -110,8 +110,7 @@ def probe_main(out: str) -> None:
     finally:
         node.destroy_node()
         rclpy.shutdown()
-        node_process.terminate()
-        node_process.wait(timeout=20)
+        ros_support.stop([node_process])
 
 
 if __name__ == "__main__" and sys.argv[1] == "probe":

@@ -6,6 +6,12 @@
   <description>Grasp planning, Pinocchio inverse kinematics and Ruckig trajectories for a UR5e with a vacuum gripper.</description>
   <maintainer email="maintainers@tapnet.dev">tapnet maintainers</maintainer>
   <license>Apache-2.0</license>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>tapnet_interfaces</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <export>

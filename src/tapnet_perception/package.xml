@@ -6,6 +6,12 @@
   <description>Workspace state analysis (paper sec. 3.1): box types and packing states, container height map, EMS, precedence, RGBD box detection.</description>
   <maintainer email="maintainers@tapnet.dev">tapnet maintainers</maintainer>
   <license>Apache-2.0</license>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>tapnet_interfaces</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <export>

@@ -83,6 +83,11 @@ class SourcePerception:
     face_labels: np.ndarray | None = None
     """(H, W) int32 face of each pixel (0 none), for inspection; None for bad input."""
 
+    @property
+    def refused(self) -> bool:
+        """The frame was bad input: it says nothing about the scene, not even that it is empty."""
+        return self.status.startswith("bad_input")
+
 
 def perceive_source(frame: RgbdFrame, config: SourcePerceptionConfig = SourcePerceptionConfig()) -> SourcePerception:
     """Detect and measure the boxes of ``frame``; never raises on bad input, it reports it in ``status``."""

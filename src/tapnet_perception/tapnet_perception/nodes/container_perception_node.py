@@ -3,12 +3,14 @@ grid units) and its MarkerArray out.
 
 Subscribes ``container_camera/{depth,color}/image_raw`` and ``container_camera/camera_info`` (sensor-data
 QoS), the latched ``container_camera/pose`` and ``cell_state`` (which container is open). Publishes
-``container_state`` and ``container_state/markers`` (one column a grid cell group).
+``container_state`` and ``container_state/markers`` (one column a grid cell group), and each frame's
+outcome on ``/diagnostics`` (:mod:`.frame_status`): a refused frame publishes no state.
 """
 from __future__ import annotations
 
 import numpy as np
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -19,6 +21,7 @@ from visualization_msgs.msg import MarkerArray
 from ..container_perception import ContainerGrid, container_ems
 from ..rgbd import RgbdFrame
 from .convert import LATCHED, image_qos, image_to_array, pose_to_matrix, stamp_ns
+from .frame_status import CAMERAS, TOPIC, frame_status
 from .markers import box_markers
 
 MARKER_CELLS = 10
@@ -43,6 +46,7 @@ class ContainerPerceptionNode(Node):
         self.frames: dict[str, dict[int, object]] = {"color": {}, "depth": {}, "info": {}}
         self.state_pub = self.create_publisher(ContainerState, "container_state", LATCHED)
         self.marker_pub = self.create_publisher(MarkerArray, "container_state/markers", LATCHED)
+        self.status_pub = self.create_publisher(DiagnosticArray, TOPIC, 10)
         self.create_subscription(Image, "container_camera/color/image_raw", lambda m: self.on_frame("color", m), camera_qos)
         self.create_subscription(Image, "container_camera/depth/image_raw", lambda m: self.on_frame("depth", m), camera_qos)
         self.create_subscription(CameraInfo, "container_camera/camera_info", lambda m: self.on_frame("info", m), camera_qos)
@@ -66,10 +70,13 @@ class ContainerPerceptionNode(Node):
                           K=np.array(info.k, float).reshape(3, 3), world_T_camera=self.world_T_camera,
                           support_z=self.support_z)
         view, ems = container_ems(frame, self.grid)
-        if view.heightmap is None:
-            self.get_logger().warn(f"container frame refused: {view.status}")
-            return
-        self.publish_state(depth.header, view.heightmap, ems)
+        used = view.heightmap is not None
+        if not used:
+            self.get_logger().error(f"container frame {stamp} refused: {view.status}")
+        self.status_pub.publish(frame_status(CAMERAS["container"], depth.header, view.status, used,
+                                             container=self.open_container))
+        if used:
+            self.publish_state(depth.header, view.heightmap, ems)
 
     def publish_state(self, header, heightmap: np.ndarray, ems: np.ndarray):
         self.sequence += 1

@@ -6,12 +6,15 @@ the latched ``source_camera/pose`` (world_T_camera, OpenCV frame: there is no tf
 ``sim/ground_truth`` when ``mode`` is ``truth``; and the latched ``measured_boxes``, the boxes the cell
 measured held, which replace the detections showing their tops (``measured_boxes.with_measurements``; in
 rgbd mode: truth needs none). Publishes ``source_scene`` and ``source_scene/markers``; a new measurement
-republishes the last frame's scene with it.
+republishes the last frame's scene with it. Each camera frame's outcome goes to ``/diagnostics``
+(:mod:`.frame_status`); a frame perception refuses publishes no scene, so the last good one stays latched:
+an empty scene would say the source is empty.
 """
 from __future__ import annotations
 
 import numpy as np
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -26,6 +29,7 @@ from ..rgbd import RgbdFrame
 from ..source_perception import over_area, perceive_source
 from .convert import LATCHED, image_qos, box_arrays, detected_box, edges_to_msgs, image_to_array, \
     pose_to_matrix, stamp_ns
+from .frame_status import CAMERAS, TOPIC, frame_status
 from .markers import box_markers
 
 SOURCE = -1
@@ -51,6 +55,7 @@ class SourcePerceptionNode(Node):
         """(header, boxes) of the last camera frame, as detected: a new measurement is applied to it."""
         self.scene_pub = self.create_publisher(SourceScene, "source_scene", LATCHED)
         self.marker_pub = self.create_publisher(MarkerArray, "source_scene/markers", LATCHED)
+        self.status_pub = self.create_publisher(DiagnosticArray, TOPIC, 10)
         if self.mode == "truth":
             self.create_subscription(GroundTruth, "sim/ground_truth", self.on_truth, LATCHED)
         elif self.mode == "rgbd":
@@ -77,9 +82,15 @@ class SourcePerceptionNode(Node):
                           K=np.array(info.k, float).reshape(3, 3), world_T_camera=self.world_T_camera,
                           support_z=self.support_z)
         result = perceive_source(frame)
+        if result.refused:
+            self.get_logger().error(f"frame {stamp} refused: {result.status}")
+            self.status_pub.publish(frame_status(CAMERAS["source"], depth.header, result.status, used=False))
+            return
         inside = over_area(result.boxes, self.area_min_xy, self.area_max_xy)
         self.get_logger().info(f"frame {stamp}: {result.status}, {len(result.boxes)} boxes, "
                                f"{len(result.boxes) - len(inside)} outside the source area")
+        self.status_pub.publish(frame_status(CAMERAS["source"], depth.header, result.status, used=True,
+                                             boxes=len(inside), outside_area=len(result.boxes) - len(inside)))
         self.last_frame = (depth.header, [(i, b.size, b.world_T_box, b.uncertain) for i, b in enumerate(inside)])
         self.publish_scene(*self.measured_frame())
 

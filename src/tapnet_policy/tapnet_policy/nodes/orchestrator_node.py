@@ -18,7 +18,9 @@ policy packs nothing, a box that its uncertain extent may have kept out is picke
 (``tapnet_policy.held_measure``). Every measurement is remembered with the box's pose and published
 (latched ``measured_boxes``), so that the boxes measured and left where they lie are perceived as measured
 from then on (``tapnet_perception.measured_boxes``); the orchestrator takes only scenes that include its
-latest measurements. Each finished episode prints one ``CELL_EVENT {json}`` line
+latest measurements. A frame the perception nodes refuse (``/diagnostics``,
+``tapnet_perception.nodes.frame_status``) is captured again at once, as one that never arrives is after a
+third of ``timeout_s``; three captures without a result give up. Each finished episode prints one ``CELL_EVENT {json}`` line
 and writes ``<out_dir>/episode_<k>.png``; its ``phase_s`` says where the episode's wall time went (reset,
 perceive, check, ask, measure, execute, capture, render; seconds).
 """
@@ -36,6 +38,7 @@ import numpy as np
 import rclpy
 from rclpy.action import ActionClient
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from tapnet_interfaces.action import ExecutePickPlace
 from tapnet_interfaces.msg import CellState, ContainerState, GroundTruth, MeasuredBoxes, PlacedBox, SourceScene
@@ -44,6 +47,7 @@ from tapnet_perception.held_box import measure_held_box
 from tapnet_perception.measured_boxes import up_face
 from tapnet_perception.nodes.convert import LATCHED, box_arrays, detected_box, image_to_array, matrix_to_pose, \
     pose_to_matrix, set_vector, stamp_ns
+from tapnet_perception.nodes import frame_status
 from tapnet_perception.rgbd import RgbdFrame
 
 from ..container_check import unseen_placements
@@ -58,6 +62,8 @@ EVENT = "CELL_EVENT "
 MAX_PLAN_FAILURES_PER_BOX = 10
 """An episode gives up after this many grasps per source box without a motion plan (nothing moved by them,
 so they are not pick attempts): beyond it the exclusions only cycle."""
+PERCEIVED_FROM = {"scene": frame_status.CAMERAS["source"], "container": frame_status.CAMERAS["container"]}
+"""The camera whose frames each perceived message ``wait_latest`` waits for comes from."""
 Outcome = ExecutePickPlace.Result
 GRASP_FAILED = (Outcome.NO_MOTION, Outcome.FACE_BLOCKED)
 """Execution outcomes after which the source is as it was and only that grasp fails: the motion planner found
@@ -132,6 +138,9 @@ class OrchestratorNode(Node):
         self.create_subscription(SourceScene, "source_scene", self.on_scene, LATCHED)
         self.create_subscription(GroundTruth, "sim/ground_truth", self.on_truth, LATCHED)
         self.create_subscription(ContainerState, "container_state", self.on_container, LATCHED)
+        self.refused: dict[str, tuple[int, str]] = {}
+        """Camera to (stamp ns, message) of its latest frame perception refused."""
+        self.create_subscription(DiagnosticArray, frame_status.TOPIC, self.on_diagnostics, 10)
         self.cell_pub = self.create_publisher(CellState, "cell_state", LATCHED)
         self.measured_pub = self.create_publisher(MeasuredBoxes, "measured_boxes", LATCHED)
         self.measured = MeasuredBoxes()
@@ -157,6 +166,12 @@ class OrchestratorNode(Node):
 
     def on_container(self, msg):
         self.container = msg
+
+    def on_diagnostics(self, msg: DiagnosticArray):
+        for camera in PERCEIVED_FROM.values():
+            for refusal in frame_status.refused_frames(msg, camera):
+                if refusal[0] > self.refused.get(camera, (-1, ""))[0]:
+                    self.refused[camera] = refusal
 
     # ---- plumbing --------------------------------------------------------------------------------------
     @contextmanager
@@ -192,18 +207,24 @@ class OrchestratorNode(Node):
 
     def wait_latest(self, attribute: str, stamp, measurements_revision: int = 0) -> object:
         """The latest message of ``attribute`` stamped at or after ``stamp`` (and, for a scene, with
-        ``measurements_revision`` or a later one applied); recaptures once on a timeout."""
+        ``measurements_revision`` or a later one applied); captures again when none comes within a third of
+        ``timeout_s`` or perception refuses the frame, TimeoutError after three captures."""
+        camera = PERCEIVED_FROM.get(attribute)
         for _ in range(3):
-            deadline = time.monotonic() + self.timeout_s / 3
+            deadline, why = time.monotonic() + self.timeout_s / 3, f"no {attribute} after the capture"
             while time.monotonic() < deadline:
                 msg = getattr(self, attribute)
                 if msg is not None and stamp_ns(msg.header.stamp) >= stamp_ns(stamp) and \
                         getattr(msg, "measurements_revision", 0) >= measurements_revision:
                     return msg
+                refused_ns, message = self.refused.get(camera, (-1, ""))
+                if refused_ns >= stamp_ns(stamp):
+                    why = f"{camera} {message}"
+                    break
                 time.sleep(0.01)
-            self.get_logger().warn(f"no {attribute} after the capture: capturing again")
+            self.get_logger().warn(f"{why}: capturing again")
             stamp = self.capture_stamp()
-        raise TimeoutError(f"no {attribute} arrived after three captures")
+        raise TimeoutError(f"no {attribute} after three captures ({why})")
 
     def latest_scene(self, stamp) -> SourceScene:
         """The scene captured at or after ``stamp`` with every measurement made so far applied (publishing
