@@ -111,6 +111,8 @@ def test_ros_cell__bag_keeps_every_camera_frame(planned_run):
               for kind in ("color/image_raw", "depth/image_raw", "camera_info")]
     # one capture after each placement at least; each capture's six messages all recorded
     assert len(set(frames)) == 1 and frames[0] >= episode["packed"] + 1
+    # each camera frame perceived has its status on /diagnostics (tapnet_perception.nodes.frame_status)
+    assert episode["packed"] + 1 <= counts["/diagnostics"] <= 2 * frames[0]
 
 
 @pytest.fixture(scope="module")

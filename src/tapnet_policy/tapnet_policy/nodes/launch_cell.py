@@ -55,7 +55,8 @@ TOPICS = ["cell_state|tapnet_interfaces/msg/CellState|latched", "source_scene|ta
           "source_scene/markers|visualization_msgs/msg/MarkerArray|latched",
           "container_state/markers|visualization_msgs/msg/MarkerArray|latched",
           "chosen_pick/markers|visualization_msgs/msg/MarkerArray|latched",
-          "joint_states|sensor_msgs/msg/JointState|default"]
+          "joint_states|sensor_msgs/msg/JointState|default",
+          "/diagnostics|diagnostic_msgs/msg/DiagnosticArray|default"]
 EVENT_TOPICS = ["chosen_pick/markers"]
 """Recorded topics whose every message counts: the orchestrator starts the first episode only once the
 recorder is subscribed to them (``OrchestratorNode.wait_for_recorder``)."""
