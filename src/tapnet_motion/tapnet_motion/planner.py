@@ -383,7 +383,7 @@ class MotionPlanner:
         placed = cup_side_trimmed(scene.target.name + " (placed)", c.world_T_box_placed, grasp, self.config.grasp)
         over = scene.over_target()
         picked_from = self.checker.held_contacts(c.q_pick, scene.obstacles, held) - over
-        placed_on = self._placed_beside(c, scene, grasp)
+        placed_on = self.checker.held_contacts(c.q_place, scene.obstacles, held)
         poses = [("pick", c.q_pick, False, frozenset()), ("place", c.q_place, True, placed_on),
                  ("above the slot", c.q_place_top, True, frozenset()),
                  ("above the pick", c.q_pick_top, True, frozenset())]
@@ -416,21 +416,6 @@ class MotionPlanner:
             return failure
         segments = self._timed_chain(chain, q_start)
         return PickPlacePlan(tuple(segments), world_T_pick, world_T_place, c.world_T_box_placed, grasp)
-
-    def _placed_beside(self, c: "_Candidate", scene: "PlanScene", grasp: Grasp) -> frozenset[str]:
-        """What the held box touches in its slot, or comes within ``line_tolerance_m`` of: the walls and
-        neighbours the place may graze.
-
-        A slot has only the policy's clearance to spare, the same as the size margin, so the enlarged box
-        ends 0 to 2 mm from a wall as its detected size rounds to grid units. The straight place into it is
-        a joint line within ``line_tolerance_m`` of the TCP line, bowed outwards where the arm is
-        stretched, so a box ending a fraction of a millimetre short of the container's far wall hit it on
-        the way down, where one ending against it was let through. Within that tolerance the detected box,
-        half the margin smaller on each side, still stays clear of the wall.
-        """
-        placed = Obstacle(scene.target.name + " (placed)", c.world_T_box_placed, grasp.size_m)
-        return (self.checker.held_contacts(c.q_place, scene.obstacles, (grasp.tool_T_box, grasp.size_m))
-                | self.checker.touching(placed, scene.obstacles, self.config.line_tolerance_m))
 
     def _leaving(self, scene: "PlanScene", q_start: np.ndarray) -> "PlanScene":
         """The scene the approach out of ``q_start`` is checked against.
