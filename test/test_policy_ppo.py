@@ -39,23 +39,6 @@ def _random_actions(pool_feats, rng):
     return actions
 
 
-def test_env_pool__episode_rewards_sum_to_the_final_compactness():
-    pool = EnvPool("rand", 10, EnvConfig(target=Target.MULTI_LAST), num_envs=3, num_workers=0, seed=2)
-    feats, rng = pool.reset(), np.random.default_rng(0)
-    sums, finals = np.zeros(3), []
-    while len(finals) < 6:
-        transitions = pool.step(_random_actions(feats, rng))
-        for e, t in enumerate(transitions):
-            sums[e] += t.reward
-            if t.done:
-                finals.append((sums[e], t.final[0]))
-                sums[e] = 0.0
-        feats = [t.features for t in transitions]
-    total, final = np.array(finals).T
-    np.testing.assert_allclose(total, final, atol=1e-9)
-    assert np.all((final > 0.2) & (final <= 1.0))
-
-
 def _finished_episodes(pool, count, seed):
     """``(return, C)`` of the first ``count`` episodes ``pool`` finishes under seeded random actions."""
     feats, rng = pool.reset(), np.random.default_rng(seed)
@@ -69,6 +52,13 @@ def _finished_episodes(pool, count, seed):
                 sums[e] = 0.0
         feats = [t.features for t in transitions]
     return np.array(finals[:count]).T
+
+
+def test_env_pool__episode_rewards_sum_to_the_final_compactness():
+    pool = EnvPool("rand", 10, EnvConfig(target=Target.MULTI_LAST), num_envs=3, num_workers=0, seed=2)
+    total, final = _finished_episodes(pool, 6, seed=0)
+    np.testing.assert_allclose(total, final, atol=1e-9)
+    assert np.all((final > 0.2) & (final <= 1.0))
 
 
 def test_fill_squared__mean_squared_fill_of_the_used_containers():
