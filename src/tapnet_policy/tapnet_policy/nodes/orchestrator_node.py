@@ -36,9 +36,9 @@ from contextlib import contextmanager
 
 import numpy as np
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.action import ActionClient
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from tapnet_interfaces.action import ExecutePickPlace
 from tapnet_interfaces.msg import CellState, ContainerState, GroundTruth, MeasuredBoxes, PlacedBox, SourceScene
