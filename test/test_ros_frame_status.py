@@ -1,6 +1,7 @@
 """Both perception nodes in a loopback-only namespace report each camera frame on ``/diagnostics``: a good
 frame OK with its result published, a frame of NaN depth ERROR with nothing published, so the source's
-last scene stays latched instead of an empty one that would tell the cell the source is empty."""
+last scene stays latched instead of an empty one that would tell the cell the source is empty; a frame
+of an empty source area is a clean frame, published as an empty scene."""
 from __future__ import annotations
 
 import sys
@@ -31,6 +32,12 @@ def test_perception_nodes__a_good_frame_is_reported_and_published(probe, camera)
 def test_source_node__a_good_frame_reports_its_boxes(probe):
     good = probe[1]["source_camera"]["good"]
     assert good["level"] == 0 and good["values"]["status"] == "ok" and good["values"]["boxes"] == "1"
+
+
+def test_source_node__an_empty_source_area_is_a_clean_frame_with_an_empty_scene(probe):
+    empty = probe[1]["source_camera"]["empty"]
+    assert empty["level"] == 0 and empty["values"]["status"] == "no_boxes" and empty["values"]["boxes"] == "0"
+    assert empty["published"] >= 1 and empty["boxes_published"] == [0] * empty["published"]
 
 
 @pytest.mark.parametrize("camera", ["source_camera", "container_camera"])
@@ -87,6 +94,7 @@ def probe_main(out: str) -> None:
         for camera, (centre, boxes, floor_z) in views.items():
             K, world_T_camera = top_down_camera(centre, floor_z + 1.0)
             frames[camera] = (K, render(boxes, K, world_T_camera, floor_z))
+            frames[camera + " empty"] = (K, render([], K, world_T_camera, floor_z))
             camera_pose = PoseStamped(pose=matrix_to_pose(world_T_camera))
             camera_pose.header.frame_id = "world"
             node.create_publisher(PoseStamped, f"{camera}/pose", LATCHED).publish(camera_pose)
@@ -94,8 +102,8 @@ def probe_main(out: str) -> None:
                                   for kind in ("color", "depth")}
             publishers[camera]["info"] = node.create_publisher(CameraInfo, f"{camera}/camera_info", sensor)
 
-        def send(camera: str, nan_depth: bool):
-            K, frame = frames[camera]
+        def send(camera: str, nan_depth: bool, empty: bool = False):
+            K, frame = frames[camera + " empty" if empty else camera]
             depth = np.full_like(frame.depth, np.nan) if nan_depth else frame.depth
             stamped = Header(stamp=node.get_clock().now().to_msg(), frame_id=camera)
             publishers[camera]["color"].publish(array_to_image(frame.color, stamped))
@@ -103,14 +111,14 @@ def probe_main(out: str) -> None:
             publishers[camera]["info"].publish(camera_info(K, depth.shape[1], depth.shape[0], stamped))
             return stamp_ns(stamped.stamp)
 
-        def frame_report(camera: str, nan_depth: bool) -> dict:
+        def frame_report(camera: str, nan_depth: bool, empty: bool = False) -> dict:
             """Send frames until one has its status reported (the first compiles the numba kernels: up to a
             minute on a loaded machine); that status, and how many results of the frames sent were published
             within a second after it."""
             sent: set[int] = set()
             for step in range(3600):
                 if step % 20 == 0:
-                    sent.add(send(camera, nan_depth))
+                    sent.add(send(camera, nan_depth, empty))
                 rclpy.spin_once(node, timeout_sec=0.05)
                 reported = [(msg, entry) for msg, entry in statuses[camera]
                             if int(next(kv.value for kv in entry.values if kv.key == "frame_stamp_ns")) in sent]
@@ -126,6 +134,8 @@ def probe_main(out: str) -> None:
                     "message": entry.message, "values": values, "stamp_ns": int(values["frame_stamp_ns"]),
                     "stamp_matches": stamp_ns(msg.header.stamp) == int(values["frame_stamp_ns"]),
                     "published": sum(stamp_ns(r.header.stamp) in sent for r in results[camera]),
+                    "boxes_published": [len(r.boxes) for r in results[camera]
+                                        if stamp_ns(r.header.stamp) in sent and hasattr(r, "boxes")],
                     "refused_frames": [list(r) for r in frame_status.refused_frames(msg, camera)]}
 
         seen = {}
@@ -133,6 +143,8 @@ def probe_main(out: str) -> None:
             good = frame_report(camera, nan_depth=False)
             statuses[camera].clear()
             seen[camera] = {"good": good, "refused": frame_report(camera, nan_depth=True)}
+        statuses["source_camera"].clear()
+        seen["source_camera"]["empty"] = frame_report("source_camera", nan_depth=False, empty=True)
         ros_support.report_probe(seen)
     finally:
         node.destroy_node()
