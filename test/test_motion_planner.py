@@ -447,16 +447,3 @@ def test_plan_pick_place__boxes_packed_in_the_container_are_obstacles(planner, q
     in_slot = planner.layout.packed_obstacles([(3, corner, [30, 30, 20])], units)
     result = planner.plan_pick_place([TARGET], 0, 4, 1, SLOT_CORNER, SLOT_EXTENT, q_home, in_slot)
     assert isinstance(result, PlanFailure) and "packed box 3" in result.reason, result
-
-
-@pytest.mark.parametrize("gap_m", [0.0002, 0.0005])
-def test_plan_pick_place__box_lowered_to_just_short_of_the_far_wall_is_lowered_straighter(planner, q_home, gap_m):
-    # the slot is flush with wall +y and the inflated box ends gap_m short of it: the place's joint line,
-    # bowed by up to the line tolerance where the arm is stretched, hit the wall on the way down until a
-    # colliding piece of it was split nearer the straight line
-    extent = SLOT_EXTENT + [0.0, 2 * gap_m, 0.0]
-    corner = np.array([0.1, planner.layout.container_size_m[1] - extent[1], 0.0])
-    plan = planner.plan_pick_place([TARGET], 0, 4, 1, corner, extent, q_home)
-    assert isinstance(plan, PickPlacePlan), plan
-    placing = [seg for seg in plan.segments if seg.name == "place"]
-    assert len(placing) > 1  # split: more than the one joint line

@@ -657,12 +657,9 @@ class MotionPlanner:
         """Append straight TCP lines ``(name, world_T_goal, holding, slow)`` to ``chain``, checked together.
 
         Lines near contact (``slow``) follow the TCP line within ``line_tolerance_m`` (``linear.py``). The
-        others start as one joint line each, one stop, the check covering the arc it sweeps. Where a piece
-        of either kind collides it is split at the TCP line's midpoint, at most ``line_splits`` times over,
-        which brings it 4 times closer to the line each time: pieces only where a wall is near. A slot has
-        only the size margin to spare, so a box lowered into one ends 0 to 2 mm short of a wall beside it,
-        and the place's joint line, bowed by up to the line tolerance where the arm is stretched, hit the
-        container's far wall on the way down unless it was split too. A line whose goal the
+        others start as one joint line each, one stop, the check covering the arc it sweeps; where a piece
+        collides it is split at the TCP line's midpoint, at most ``line_splits`` times over, which brings
+        it 4 times closer to the line each time: pieces only where a wall is near. A line whose goal the
         TCP already holds (a zero-length lift or lower) is left out. ``placed``, ``ignored``, ``graze`` and
         ``slide`` are ``_first_contact``'s.
         """
@@ -676,7 +673,7 @@ class MotionPlanner:
                 return PlanFailure(f"no IK for {name} line: {waypoints.reason}", motion=name)
             for q_next in waypoints:
                 motions.append(_Motion(name, q, q_next, holding, slow))
-                depths.append(0)
+                depths.append(None if slow else 0)
                 q = q_next
         while True:
             found = self._first_contact(motions, scene, grasp, placed, ignored, graze=graze, slide=slide)
@@ -684,7 +681,7 @@ class MotionPlanner:
                 chain.extend(motions)
                 return None
             i, failure = found
-            if depths[i] >= self.config.line_splits:
+            if depths[i] is None or depths[i] >= self.config.line_splits:
                 return failure
             m = motions[i]
             q_mid = line_midpoint(self.kin, m.q_start, m.q_end)
