@@ -82,23 +82,29 @@ def test_ros_cell__png_per_episode(cell_run):
 
 @pytest.fixture(scope="module")
 def planned_run(tmp_path_factory):
-    """summary.json and bag counts of a 5-box episode of the whole product: RGBD perception, planned motion."""
+    """summary.json, bag counts and the (camera, level) of each /diagnostics status of a 5-box episode of the
+    whole product, RGBD perception and planned motion, whose sim drops the source depth of its 3rd frame."""
     ros_support.require_ros_graph()
     from rosbags.rosbag2 import Reader
+    from tapnet_policy.nodes.bag import typestore_of
 
     out = tmp_path_factory.mktemp("planned")
     done = ros_support.run_in_loopback(
         [sys.executable, "-m", "tapnet_policy.nodes.launch_cell", "--episodes", "1", "--boxes", "5", "--seed", "3",
-         "--perception", "rgbd", "--motion", "plan", "--policy", "tapnet++", "--out", str(out), "--timeout", "200"],
+         "--perception", "rgbd", "--motion", "plan", "--policy", "tapnet++", "--fault", "drop-depth@3",
+         "--out", str(out), "--timeout", "200"],
         timeout_s=230, ROS_LOG_DIR=str(out / "ros_log"))
     assert done.returncode == 0, f"{done.stdout[-3000:]}\n{done.stderr[-3000:]}"
     with Reader(out / "bag") as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
-    return json.loads((out / "summary.json").read_text())["episodes"][0], counts
+        store, statuses = typestore_of(reader), []
+        for connection, _, raw in reader.messages([c for c in reader.connections if c.topic == "/diagnostics"]):
+            statuses += [(s.hardware_id, int(s.level)) for s in store.deserialize_cdr(raw, connection.msgtype).status]
+    return json.loads((out / "summary.json").read_text())["episodes"][0], counts, statuses
 
 
 def test_ros_cell__planned_motion_packs_the_boxes_into_slots_beside_the_walls(planned_run):
-    episode, _ = planned_run
+    episode, _, _ = planned_run
     # the arm lowers each box into its slot (the first one into the corner of two walls) and lets go
     assert episode["status"] == "done" and episode["packed"] == episode["total"] - episode["dropped"] >= 4
     assert episode["packed_in_truth"] == episode["packed"] and 0.0 < episode["C"] <= 1.0
@@ -106,13 +112,22 @@ def test_ros_cell__planned_motion_packs_the_boxes_into_slots_beside_the_walls(pl
 
 
 def test_ros_cell__bag_keeps_every_camera_frame(planned_run):
-    episode, counts = planned_run
+    episode, counts, _ = planned_run
     frames = [counts[f"{camera}_camera/{kind}"] for camera in ("source", "container")
               for kind in ("color/image_raw", "depth/image_raw", "camera_info")]
     # one capture after each placement at least; each capture's six messages all recorded
     assert len(set(frames)) == 1 and frames[0] >= episode["packed"] + 1
     # each camera frame perceived has its status on /diagnostics (tapnet_perception.nodes.frame_status)
     assert episode["packed"] + 1 <= counts["/diagnostics"] <= 2 * frames[0]
+
+
+def test_ros_cell__a_dropped_depth_frame_is_refused_and_captured_again(planned_run):
+    # the source node refuses the frame without depth (ERROR) and publishes no scene for it, so the episode
+    # goes on with the next capture: an empty scene for it would have ended the episode as done
+    episode, _, statuses = planned_run
+    assert statuses.count(("source_camera", 2)) == 1
+    assert {level for camera, level in statuses if camera == "container_camera"} <= {0, 1}
+    assert episode["status"] == "done" and episode["left_in_source"] == 0
 
 
 @pytest.fixture(scope="module")
@@ -432,3 +447,16 @@ def test_tapnet_cell__stops_with_the_reason_when_a_node_crash_loops(tmp_path):
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert summary["error"].startswith("node policy exited 5 times within 60 s"), summary["error"]
     assert "source_wall_top_z" in summary["error"] and summary["episodes"] == []
+
+
+def test_parse_faults__known_faults_by_count_and_a_clear_error_for_others(tmp_path, capsys):
+    from tapnet_policy.nodes.launch_cell import parse_args, parse_faults, run
+
+    assert parse_faults("kill-policy@2,drop-depth@3,drop-depth@7") == {"kill-policy": [2], "drop-depth": [3, 7]}
+    assert parse_faults("") == {"kill-policy": [], "drop-depth": []}
+    for bad in ("kill-sim@1", "drop-depth@0", "drop-depth"):
+        with pytest.raises(ValueError, match=f"--fault '{bad}'"):
+            parse_faults(bad)
+    # the cell refuses an unknown fault before it starts a node (it used to ignore it)
+    assert run(parse_args(["--out", str(tmp_path / "cell"), "--fault", "kill-sim@1"])) == 2
+    assert "kill-sim@1" in capsys.readouterr().err and not (tmp_path / "cell").exists()

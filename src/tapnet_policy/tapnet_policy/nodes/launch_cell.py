@@ -1,7 +1,7 @@
 """`tapnet-cell`: the packing cell as one command, one process per node, in a loopback-only namespace.
 
     tapnet-cell --episodes K --seed S --out DIR [--boxes 20] [--target multi-last] [--policy greedy-ems]
-                [--perception rgbd|truth] [--motion plan|teleport] [--soak N] [--fault kill-policy@P]
+                [--perception rgbd|truth] [--motion plan|teleport] [--soak N] [--fault F[,F...]]
 
 Starts the sim, source and container perception, policy, motion executor, recorder and orchestrator nodes
 (each ``python -m <module> --ros-args --params-file config/cell.yaml -p ...``), restarts a node that dies
@@ -10,7 +10,9 @@ Starts the sim, source and container perception, policy, motion executor, record
 ``summary.json`` (C, N_t, delta_N_t per episode and their means, the modes that ran, restarts, memory).
 ``--soak N`` runs N episodes and reports, for every node process (the orchestrator too), its resident memory
 after the first and the last episode and the growth between them (MB and %, target <= 10 %), and the crashes
-(restarts not caused by ``--fault``).
+(restarts not caused by ``--fault``). Faults for the fault tests (:func:`parse_faults`): ``kill-policy@P``
+SIGKILLs the policy node after P placements, ``drop-depth@N`` has the sim publish its N-th frame with the
+source camera's depth all NaN.
 """
 from __future__ import annotations
 
@@ -83,6 +85,22 @@ def node_argv(module: str, params_file: str, params: dict) -> list[str]:
     return [sys.executable, "-m", module, "--ros-args", "--params-file", params_file, *overrides]
 
 
+FAULTS = ("kill-policy", "drop-depth")
+"""What ``--fault`` can inject (``NAME@N``)."""
+
+
+def parse_faults(spec: str) -> dict[str, list[int]]:
+    """``--fault`` as ``{fault: [N, ...]}``: ``kill-policy@2,drop-depth@3`` -> ``{"kill-policy": [2],
+    "drop-depth": [3]}``; ValueError naming an entry that is not ``NAME@N`` with a known name and N >= 1."""
+    faults: dict[str, list[int]] = {name: [] for name in FAULTS}
+    for entry in filter(None, spec.split(",")):
+        name, _, count = entry.partition("@")
+        if name not in FAULTS or not count.isdigit() or int(count) < 1:
+            raise ValueError(f"--fault {entry!r}: expected NAME@N, N >= 1, NAME one of {', '.join(FAULTS)}")
+        faults[name].append(int(count))
+    return faults
+
+
 def parse_args(argv) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="tapnet-cell", description=__doc__.split("\n\n")[0])
     parser.add_argument("--episodes", type=int, default=1, help="episodes to run")
@@ -99,7 +117,8 @@ def parse_args(argv) -> argparse.Namespace:
     parser.add_argument("--motion", choices=("plan", "teleport"), default="plan",
                         help="planned arm motion, or the simulator moving the box")
     parser.add_argument("--soak", type=int, default=0, metavar="N", help="run N episodes and report memory growth")
-    parser.add_argument("--fault", default="", help="kill-policy@P: SIGKILL the policy node after P placements")
+    parser.add_argument("--fault", default="", help="faults to inject, comma-separated: kill-policy@P (SIGKILL "
+                        "the policy node after P placements), drop-depth@N (the sim's N-th frame has no source depth)")
     parser.add_argument("--measure-held", action=argparse.BooleanOptionalAction, default=True,
                         help="re-measure a picked box with an uncertain extent before placing it")
     parser.add_argument("--measure-free", action=argparse.BooleanOptionalAction, default=True,
@@ -128,7 +147,9 @@ class Graph:
 
     def node_params(self, name: str) -> dict:
         a = self.args
+        dropouts = parse_faults(a.fault)["drop-depth"]
         return {"source_perception": {"mode": a.perception}, "motion_executor": {"mode": a.motion},
+                **({"sim": {"depth_dropouts": dropouts}} if dropouts else {}),
                 "policy": {"policy": a.policy, "seed": a.seed, "target": a.target, "source_kind": a.generator,
                            "marker_readers": 1,  # the recorder
                            **({"placement_clearance_m": 0.0} if a.motion == "teleport" else {})},
@@ -203,6 +224,11 @@ def run(args) -> int:
     if not Path(args.params).is_file():  # every node would fail at start, and the recorder's topics need it
         print(f"tapnet-cell: error: --params {args.params}: no such file", file=sys.stderr)
         return 2
+    try:
+        faults = parse_faults(args.fault)
+    except ValueError as error:
+        print(f"tapnet-cell: error: {error}", file=sys.stderr)
+        return 2
     try:  # a bad spec or model file would only make the policy node crash and be restarted forever
         make_policy(args.policy, args.seed, Target(args.target), args.generator)
     except ValueError as error:  # ModelFileError is one
@@ -212,7 +238,7 @@ def run(args) -> int:
     episodes = args.soak or args.episodes
     graph = Graph(args, out)
     graph.start_all()
-    kill_at = int(args.fault.split("@")[1]) if args.fault.startswith("kill-policy@") else None
+    kill_at = faults["kill-policy"]
     orchestrator_params = {"episodes": episodes, "seed": args.seed, "box_count": args.boxes, "generator": args.generator,
                            "stacked": args.layout == "stacked", "target": args.target, "out_dir": str(out),
                            "measure_held": args.measure_held, "measure_free": args.measure_free,
@@ -240,7 +266,7 @@ def run(args) -> int:
             event = json.loads(line[len("CELL_EVENT "):])
             if event["event"] == "placed":
                 placed += 1
-                if kill_at is not None and placed == kill_at:
+                if placed in kill_at:
                     print(f"tapnet-cell: fault injection: SIGKILL policy after {placed} placements", flush=True)
                     graph.procs["policy"].kill()
                     injected += 1

@@ -9,6 +9,8 @@ It serves the arm as the ``sim/execute_trajectory`` action and the vacuum as ``s
 as a vacuum gripper's pressure switch tells), and the cell as ``sim/reset_scene``, ``sim/capture``, ``sim/teleport_box`` and
 ``sim/swap_container``, and ``sim/present_held_box`` (the measuring camera's view of a box as if lifted
 by the suction tip, for re-measuring its hidden extent in teleport mode). With ``autostart`` it configures and activates itself.
+``depth_dropouts`` lists frames (1 for the first published, counted from activation) whose source camera
+depth comes out all NaN, a depth camera's dropped frame, for the fault test of the cell.
 
 Every pybullet call runs on the main thread (``SimThread``), which made the client and its EGL context:
 callbacks run in executor threads and hand their simulator work over. So EGL renders here too, and the
@@ -19,6 +21,7 @@ from __future__ import annotations
 
 import threading
 import time
+from dataclasses import replace
 
 import numpy as np
 import rclpy
@@ -67,7 +70,9 @@ class SimNode(LifecycleNode):
         self.declare_parameter("chunk_s", 0.25)
         self.declare_parameter("prefer_egl", True)
         self.declare_parameter("image_qos", "sensor")
+        self.declare_parameter("depth_dropouts", [0])
         self.sim = SimThread()
+        self.frames_published = 0
         self.cell: Cell | None = None
         self.rng = np.random.default_rng(0)
         self.episode, self.open_container = 0, 0
@@ -137,8 +142,13 @@ class SimNode(LifecycleNode):
     def publish_frames(self):
         """Render both cameras and publish them with the ground truth, all under one stamp; returns it."""
         header = Header(stamp=self.get_clock().now().to_msg(), frame_id="world")
+        self.frames_published += 1
+        dropped = self.frames_published in self.get_parameter("depth_dropouts").value
         for camera in CAMERA_NAMES:
             frame = self.cell.cameras[camera].capture(self.cell.scene.box_bodies, self.rng, segmentation=False)
+            if dropped and camera == "source":
+                self.get_logger().warn(f"frame {self.frames_published}: source depth dropped (depth_dropouts)")
+                frame = replace(frame, depth=np.full_like(frame.depth, np.nan))
             rig = self.cell.cameras[camera]
             optical = Header(stamp=header.stamp, frame_id=f"{camera}_camera_optical")
             self.pubs[f"{camera}/pose"].publish(PoseStamped(header=header, pose=matrix_to_pose(rig.world_T_camera)))
