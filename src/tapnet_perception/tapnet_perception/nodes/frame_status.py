@@ -45,6 +45,6 @@ def refused_frames(array: DiagnosticArray, camera: str) -> list[tuple[int, str]]
         if entry.name != status_name(camera) or entry.level != DiagnosticStatus.ERROR:
             continue
         stamp = next((kv.value for kv in entry.values if kv.key == "frame_stamp_ns"), None)
-        if stamp is not None and stamp.lstrip("-").isdigit():
+        if stamp is not None and stamp.isdigit():
             out.append((int(stamp), entry.message))
     return out
