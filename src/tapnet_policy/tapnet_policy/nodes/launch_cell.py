@@ -133,8 +133,9 @@ def parse_args(argv) -> argparse.Namespace:
 class Graph:
     """The node processes: start, supervise (restart what dies), stop; each one's log under DIR/logs."""
 
-    def __init__(self, args, out: Path):
-        self.args, self.out = args, out
+    def __init__(self, args, out: Path, depth_dropouts: list[int] = ()):
+        """``depth_dropouts``: the sim's frames to publish without source depth (``--fault drop-depth@N``)."""
+        self.args, self.out, self.depth_dropouts = args, out, list(depth_dropouts)
         (out / "logs").mkdir(parents=True, exist_ok=True)
         self.procs: dict[str, subprocess.Popen] = {}
         self.restarts = {name: 0 for name in NODES}
@@ -147,9 +148,8 @@ class Graph:
 
     def node_params(self, name: str) -> dict:
         a = self.args
-        dropouts = parse_faults(a.fault)["drop-depth"]
         return {"source_perception": {"mode": a.perception}, "motion_executor": {"mode": a.motion},
-                **({"sim": {"depth_dropouts": dropouts}} if dropouts else {}),
+                **({"sim": {"depth_dropouts": self.depth_dropouts}} if self.depth_dropouts else {}),
                 "policy": {"policy": a.policy, "seed": a.seed, "target": a.target, "source_kind": a.generator,
                            "marker_readers": 1,  # the recorder
                            **({"placement_clearance_m": 0.0} if a.motion == "teleport" else {})},
@@ -236,7 +236,7 @@ def run(args) -> int:
         return 2
     out.mkdir(parents=True, exist_ok=True)
     episodes = args.soak or args.episodes
-    graph = Graph(args, out)
+    graph = Graph(args, out, faults["drop-depth"])
     graph.start_all()
     kill_at = faults["kill-policy"]
     orchestrator_params = {"episodes": episodes, "seed": args.seed, "box_count": args.boxes, "generator": args.generator,
