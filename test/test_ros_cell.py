@@ -112,13 +112,16 @@ def test_ros_cell__planned_motion_packs_the_boxes_into_slots_beside_the_walls(pl
 
 
 def test_ros_cell__bag_keeps_every_camera_frame(planned_run):
-    episode, counts, _ = planned_run
+    episode, counts, statuses = planned_run
     frames = [counts[f"{camera}_camera/{kind}"] for camera in ("source", "container")
               for kind in ("color/image_raw", "depth/image_raw", "camera_info")]
     # one capture after each placement at least; each capture's six messages all recorded
     assert len(set(frames)) == 1 and frames[0] >= episode["packed"] + 1
-    # each camera frame perceived has its status on /diagnostics (tapnet_perception.nodes.frame_status)
-    assert episode["packed"] + 1 <= counts["/diagnostics"] <= 2 * frames[0]
+    # each camera frame perceived has its status on /diagnostics (tapnet_perception.nodes.frame_status); the
+    # frame the sim publishes when it starts may go out before the recorder takes the cameras, and its
+    # statuses, published once it is perceived, after the recorder takes /diagnostics: one more at most
+    for camera in ("source_camera", "container_camera"):
+        assert episode["packed"] + 1 <= [c for c, _ in statuses].count(camera) <= frames[0] + 1, camera
 
 
 def test_ros_cell__a_dropped_depth_frame_is_refused_and_captured_again(planned_run):
