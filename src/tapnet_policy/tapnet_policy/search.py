@@ -2,7 +2,7 @@
 
 At every decision the ``k`` valid pairs with the highest logits are each tried on a copy of the
 environment, which is then packed to the end by argmax decoding; the pair whose rollout ends with
-the highest compactness ``C`` (in the multi settings: fewest containers first, then ``C``) is played.
+the best final packing (:func:`final_key`) is played.
 With ``k = 1`` this is plain argmax. The cost grows as ``k`` times the remaining episode length.
 
 The search can be limited to each container's opening: its first ``opening`` placements, argmax
@@ -20,6 +20,7 @@ import torch
 from .env import TapEnv
 from .features import collate, features
 from .learned import Scorer, argmax_pairs, no_feasible_placement
+from .metrics import fill_squared
 
 
 def top_pairs(scorer: Scorer, env: TapEnv, k: int) -> list[tuple[int, int]]:
@@ -33,10 +34,24 @@ def top_pairs(scorer: Scorer, env: TapEnv, k: int) -> list[tuple[int, int]]:
     return [feats.env_action(*divmod(int(a), feats.valid.shape[1])) for a in best]
 
 
-def final_key(env: TapEnv) -> tuple[float, float]:
-    """The sort key of a finished episode: in the multi settings fewest containers first, then ``C``."""
+def final_key(env: TapEnv) -> tuple[float, ...]:
+    """The sort key of a finished rollout, best highest.
+
+    In the multi settings fewest containers first, then ``C``. With every box packed, ``C`` is the
+    source volume over ``N_t`` and ties for every rollout with as many containers, so the mean squared
+    fill (:func:`~tapnet_policy.metrics.fill_squared`) comes next: denser early containers and an emptier
+    last one, the packing nearer to needing one container fewer. Last, in every setting, the space
+    sealed under the newest container's surface, least first. In the cell the source holds only the
+    boxes perceived so far, which often all fit the open container: every rollout then packs the same
+    volume into it, and only how much room it wastes below its top tells them apart.
+    """
     m = env.metrics()
-    return (-m.N_t if env.config.target.multi else 0, m.C)
+    newest = env.containers[-1]
+    sealed = (int(newest.heightmap.sum()) - newest.packed_volume) / newest.volume
+    if not env.config.target.multi:
+        return (0.0, m.C, 0.0, -sealed)
+    fill = fill_squared([c.packed_volume for c in env.containers], newest.volume)
+    return (-m.N_t, m.C, fill, -sealed)
 
 
 def rollout_scores(scorer: Scorer, envs: list[TapEnv]) -> list[tuple[float, float]]:
