@@ -42,3 +42,5 @@ def test_worth_measuring__uncertain_uncovered_boxes_that_could_fit_highest_first
     # container as perceived, but may be too tall for the room left in a part-filled one), highest top first
     assert held_measure.worth_measuring(ids, sizes, poses, uncertain, mb, container, skip=set()) == [1, 0, 2]
     assert held_measure.worth_measuring(ids, sizes, poses, uncertain, mb, container, skip={1}) == [0, 2]
+    assert held_measure.worth_measuring(ids, sizes, poses, uncertain, mb, container, skip=set(),
+                                        covered_too=True) == [1, 3, 0, 2]

@@ -33,18 +33,23 @@ def picked_pose(world_T_tip_pick: np.ndarray, world_T_tip_held: np.ndarray,
     return world_T_tip_pick @ np.linalg.inv(world_T_tip_held) @ world_T_box_held
 
 
-def worth_measuring(ids, sizes_m, poses, uncertain, mb_edges, container_m, skip) -> list[int]:
+def worth_measuring(ids, sizes_m, poses, uncertain, mb_edges, container_m, skip, covered_too: bool = False) -> list[int]:
     """Ids of the boxes to pick and measure when the policy packs nothing (and, in the cell's ``measure_free``,
     before each decision): an extent of theirs is uncertain,
     their certain extents alone fit the container in some orientation, nothing lies on them, they are not in
     ``skip``; highest top first (the likeliest to be free). ``mb_edges`` are (src, dst) id pairs,
     ``container_m`` the container's inner size.
 
+    ``covered_too`` takes boxes that perceived ``mb_edges`` say something lies on as well: the last resort
+    when not even an empty container takes a box. Those edges come from guessed hidden extents and can be
+    wrong, and the cell would otherwise leave every box behind (in the cell benchmark a box merged with its
+    neighbour's edge looked 0.43 m tall, which no container takes, and a box beside it seemed to lie on it).
+
     Not only boxes too large for an empty container: a box whose guessed height is 0.3 m instead of 0.13 m
     fits an empty container but not the room left in a part-filled one, and leaving it out closes that
     container early (in the cell benchmark, most containers closed while a box that fitted was still in view).
     """
-    covered = {dst for _, dst in mb_edges}
+    covered = set() if covered_too else {dst for _, dst in mb_edges}
     room = np.sort(np.asarray(container_m, float))
     chosen = []
     for box_id, size, pose, unsure in zip(ids, sizes_m, poses, uncertain):

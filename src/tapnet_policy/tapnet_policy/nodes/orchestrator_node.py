@@ -361,7 +361,8 @@ class OrchestratorNode(Node):
                 failures.append(why)
         return failures
 
-    def worth_measuring(self, scene: SourceScene, skip: set[int]) -> list[tuple[int, int, int, np.ndarray]]:
+    def worth_measuring(self, scene: SourceScene, skip: set[int],
+                        covered_too: bool = False) -> list[tuple[int, int, int, np.ndarray]]:
         """(box id, its upward local axis and side, the tip pose on its top) of each box of ``scene`` worth measuring
         held (``held_measure.worth_measuring``), highest first."""
         ids, sizes_m, poses = box_arrays(scene.boxes)
@@ -369,7 +370,7 @@ class OrchestratorNode(Node):
         container_m = np.asarray(self.container_size, float) * self.metres_per_unit
         chosen = []
         for box_id in held_measure.worth_measuring(ids, sizes_m, poses, [b.uncertain for b in scene.boxes], mb,
-                                                  container_m, skip):
+                                                  container_m, skip, covered_too):
             index = int(np.flatnonzero(ids == box_id)[0])
             up_axis, up_side = up_face(poses[index])
             chosen.append((int(box_id), up_axis, up_side, held_measure.top_tip_pose(poses[index], sizes_m[index])))
@@ -386,10 +387,12 @@ class OrchestratorNode(Node):
         world_T_perceived = pose_to_matrix(self.perceived(scene, plan.box_id).pose)
         return int(matching_axes(pose_to_matrix(plan.box_pose), world_T_perceived)[plan.grasp_axis])
 
-    def measure_uncertain(self, scene: SourceScene, skip: set[int], grasps: set[tuple[int, int, int]]):
+    def measure_uncertain(self, scene: SourceScene, skip: set[int], grasps: set[tuple[int, int, int]],
+                          covered_too: bool = False):
         """(plan, failures, unshown) for the first box not in ``skip`` that its uncertain extent may have kept
         out and that, measured, the policy can place by none of ``grasps`` (faces); plan None when there is
-        none. Boxes whose top face is among ``grasps`` are not tried; ``unshown`` holds the (box, top axis)
+        none. With ``covered_too`` boxes that perceived MB edges say something lies on are tried as well
+        (``held_measure.worth_measuring``). Boxes whose top face is among ``grasps`` are not tried; ``unshown`` holds the (box, top axis)
         grasps that could not show their box (the sim refuses to lift a box another lies on: until the scene changes, so
         would the next try).
 
@@ -397,7 +400,7 @@ class OrchestratorNode(Node):
         not change size in a fresh capture, and excluded they made the episode capture and measure them all
         again (up to ``max_scene_retries`` times) before each container opening."""
         failures, unshown = [], set()
-        for box_id, up_axis, up_side, tip in self.worth_measuring(scene, skip):
+        for box_id, up_axis, up_side, tip in self.worth_measuring(scene, skip, covered_too):
             if (box_id, up_axis, up_side) in grasps:
                 continue
             plan, why, box_refused = self.measured_plan(scene.sequence, self.perceived(scene, box_id), tip, grasps)
@@ -520,8 +523,11 @@ class OrchestratorNode(Node):
                 stamp = self.capture_stamp()
                 continue
             plan = reply.plan
+            opened = any(r[0] == cell.open_container for r in records)
             if reply.status == Response.NO_FEASIBLE_PLACEMENT and self.measure_held:
-                plan, measure_failures, unshown = self.measure_uncertain(scene, excluded, avoided)
+                # an empty container that takes no box: before stuck, boxes perceived covered are tried too
+                plan, measure_failures, unshown = self.measure_uncertain(scene, excluded, avoided,
+                                                                         covered_too=not opened)
                 failures += measure_failures
                 unpicked |= unshown
                 if plan is not None:
@@ -542,7 +548,6 @@ class OrchestratorNode(Node):
                     retries, excluded, grasps, unpicked = retries + 1, set(), set(), set()
                     stamp = self.capture_stamp()
                     continue
-                opened = any(r[0] == cell.open_container for r in records)
                 if self.target.multi and opened and not can_pick_any(scene, untaken | both_faces(unpicked)):
                     status = f"stuck: the arm can pick none of the {len(scene.boxes)} boxes left"
                     break
