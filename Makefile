@@ -52,7 +52,7 @@ bench-demo: setup
 cell-bench: setup
 	rm -rf out/cell-bench
 	$(VENV)/bin/tapnet-cell-bench --episodes 20 --seed 0 --boxes 20 --target multi-last \
-	  --policies tapnet++ greedy-ems --perception rgbd --motion teleport --out out/cell-bench
+	  --policies tapnet++ tapnet++-search@4 greedy-ems --perception rgbd --motion teleport --out out/cell-bench
 
 soak: setup
 	rm -rf out/soak

@@ -347,9 +347,8 @@ class OrchestratorNode(Node):
         fit), by its top, unless that grasp is ``avoided`` or was measured from before this episode (a
         measurement that perception could not match to the box's detection is not repeated); the failures.
 
-        Then the policy ranks, and a search's rollouts pack, every box it may choose by its measured size:
-        the chosen box alone measured, the others' guessed extents steer the choice (in the cell a search at
-        the container openings gained 0.03 C with true boxes, nothing with perceived ones)."""
+        Then the policy ranks, and a search's rollouts pack, every box it may choose by its measured size;
+        with the chosen box alone measured, the others' guessed extents steer the choice."""
         failures = []
         for box_id, up_axis, up_side, tip in self.worth_measuring(scene, set()):
             where = tuple(np.round(tip[:3, 3], 2))
