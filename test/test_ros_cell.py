@@ -45,6 +45,10 @@ def test_ros_cell__episodes_pack_every_box_once_despite_a_policy_restart(cell_ru
         # the container camera saw every placement at its slot (a box it missed would not be recorded)
         assert episode["placements_unchecked"] == episode["containers_disturbed"] == 0
         assert not [f for f in episode["failures"] if f.startswith("placement unseen")]
+        # the policy's own time for each placement's decision, the restarted node's too
+        times = episode["decision_ms"]
+        assert times["count"] == episode["packed"] and 0 < times["p50"] <= times["p95"] <= times["max"]
+    assert summary["decision_ms"]["count"] == sum(e["packed"] for e in summary["episodes"])
     assert summary["modes"]["perception"] == "truth" and summary["modes"]["motion"] == "teleport"
     memory = summary["memory_mb"]
     assert set(memory["growth_pct"]) == set(summary["restarts"]) | {"cell_orchestrator"}
@@ -341,7 +345,8 @@ def test_cell_bench__runs_each_policy_on_the_same_scenes_and_tabulates_them(tmp_
         assert runs[spec]["modes"]["policy"] == spec and s["episodes"] == 1
         assert s["C"] == {"mean": round(episode["C"], 4), "sem": 0.0, "n": 1}
         assert s["packed"]["mean"] == episode["packed"] >= 2
-    assert "| greedy-ems |" in done.stdout and "| lowest-top |" in done.stdout
+        assert s["decision_ms"] == runs[spec]["decision_ms"] and s["decision_ms"]["count"] == episode["packed"]
+    assert "| greedy-ems |" in done.stdout and "decision ms p50 / p95" in done.stdout and "| lowest-top |" in done.stdout
 
 
 def test_tapnet_cell__sigint_stops_every_node_and_keeps_the_finished_episodes(tmp_path):

@@ -7,7 +7,8 @@ Each policy gets its own ``tapnet-cell`` run (a fresh node graph, in the one loo
 command enters) under ``DIR/<policy>/`` with its bag, PNGs and ``summary.json``. Episode ``k`` drops the same
 boxes in the same way for every policy (the scene seed is ``seed``, ``k``), so the policies are compared
 on the same scenes. ``DIR/summary.json`` holds, per policy, the mean and standard error over episodes of
-``C``, ``N_t``, ``delta_N_t`` and the boxes packed, and how many episodes ended stuck; the table is printed
+``C``, ``N_t``, ``delta_N_t`` and the boxes packed, how many episodes ended stuck, and the policy's decision
+milliseconds over every placement (in the cell a search's rollouts pack only the boxes in view); the table is printed
 in Markdown too. Perception defaults to the RGBD pipeline (perceived boxes, the issue's "full pipeline");
 motion to teleport, since a planned sim pick costs about 5 s of wall time here, some 100 s an episode
 (the motion benchmark measures execution on its own).
@@ -65,7 +66,8 @@ def policy_summary(run: dict) -> dict:
     episodes = run["episodes"]
     out = {name: mean_sem([e.get(name) for e in episodes]) for name in METRICS}
     out.update(episodes=len(episodes), stuck=sum(e["status"] != "done" for e in episodes),
-               crashes=sum(run.get("crashes", {}).values()), wall_s=run.get("wall_s"))
+               crashes=sum(run.get("crashes", {}).values()), wall_s=run.get("wall_s"),
+               decision_ms=run.get("decision_ms"))
     return out
 
 
@@ -73,10 +75,13 @@ def table(summary: dict) -> str:
     """Markdown table of ``summary["policies"]``."""
     def cell(stat):
         return "–" if stat is None else f"{stat['mean']:.3f} ± {stat['sem']:.3f}"
-    lines = ["| policy | C | N_t | ΔN_t | packed | episodes (stuck) |", "|---|---|---|---|---|---|"]
+    def ms(stat):
+        return "–" if stat is None else f"{stat['p50']:.1f} / {stat['p95']:.1f}"
+    lines = ["| policy | C | N_t | ΔN_t | packed | episodes (stuck) | decision ms p50 / p95 |",
+             "|---|---|---|---|---|---|---|"]
     for spec, s in summary["policies"].items():
         lines.append(f"| {spec} | {cell(s['C'])} | {cell(s['N_t'])} | {cell(s['delta_N_t'])} | "
-                     f"{cell(s['packed'])} | {s['episodes']} ({s['stuck']}) |")
+                     f"{cell(s['packed'])} | {s['episodes']} ({s['stuck']}) | {ms(s.get('decision_ms'))} |")
     return "\n".join(lines)
 
 

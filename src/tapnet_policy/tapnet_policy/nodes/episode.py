@@ -50,6 +50,15 @@ def mean_of(results: list[dict], key: str) -> float | None:
     return float(np.mean(values)) if values else None
 
 
+def stats_ms(values) -> dict | None:
+    """p50, p95, max, mean and count of millisecond figures; None when there are none."""
+    values = np.asarray(values, float)
+    if not len(values):
+        return None
+    return {"p50": float(np.percentile(values, 50)), "p95": float(np.percentile(values, 95)),
+            "max": float(values.max()), "mean": float(values.mean()), "count": int(len(values))}
+
+
 def lower_bound_containers(true_sizes_units: np.ndarray, container_size) -> int:
     """``ceil(sum V_i / V_t)``: the fewest containers the source could fill."""
     total = int(np.prod(np.asarray(true_sizes_units).reshape(-1, 3), axis=1).sum())

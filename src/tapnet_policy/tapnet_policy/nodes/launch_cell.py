@@ -7,7 +7,8 @@ Starts the sim, source and container perception, policy, motion executor, record
 (each ``python -m <module> --ros-args --params-file config/cell.yaml -p ...``), restarts a node that dies
 (and gives up, stopping the cell, on one that crash-loops: ``RESTART_BURST`` exits within
 ``RESTART_WINDOW_S``), runs the episodes and writes under DIR: ``bag/`` (MCAP), ``episode_<k>.png``, ``logs/<node>.log`` and
-``summary.json`` (C, N_t, delta_N_t per episode and their means, the modes that ran, restarts, memory).
+``summary.json`` (C, N_t, delta_N_t per episode and their means, the policy's decision milliseconds, the modes
+that ran, restarts, memory).
 ``--soak N`` runs N episodes and reports, for every node process (the orchestrator too), its resident memory
 after the first and the last episode and the growth between them (MB and %, target <= 10 %), and the crashes
 (restarts not caused by ``--fault``). Faults for the fault tests (:func:`parse_faults`): ``kill-policy@P``
@@ -31,7 +32,7 @@ import yaml
 from ..policies import make_policy
 from ..settings import Target
 from . import loopback
-from .episode import mean_of
+from .episode import mean_of, stats_ms
 
 REPO_CONFIG = loopback.REPO_CONFIG_DIR / "cell.yaml"
 NODES = {
@@ -250,6 +251,7 @@ def run(args) -> int:
     timer = threading.Timer(args.timeout, orchestrator.kill)
     timer.start()
     results, memory, error, placed, injected, interrupted = [], [], None, 0, 0, False
+    decisions: list[list[float]] = [[]]  # the policy's decision_ms of each placement, one list an episode
     crash_loop = []
 
     def give_up(reason: str) -> None:
@@ -266,12 +268,14 @@ def run(args) -> int:
             event = json.loads(line[len("CELL_EVENT "):])
             if event["event"] == "placed":
                 placed += 1
+                decisions[-1].append(event["decision_ms"])
                 if placed in kill_at:
                     print(f"tapnet-cell: fault injection: SIGKILL policy after {placed} placements", flush=True)
                     graph.procs["policy"].kill()
                     injected += 1
             elif event["event"] == "episode_done":
-                results.append(event)
+                results.append({**event, "decision_ms": stats_ms(decisions[-1])})
+                decisions.append([])
                 memory.append(graph.memory_mb({"cell_orchestrator": orchestrator}))
                 print(f"episode {event['episode']}: C = {event['C']:.3f}  N_t = {event['N_t']}  delta_N_t = "
                       f"{event['delta_N_t']}  packed {event['packed']}/{event['total']}  ({event['status']}, "
@@ -294,6 +298,7 @@ def run(args) -> int:
     error = crash_loop[0] if crash_loop and not interrupted else error
     summary = {"episodes": results, "C_mean": mean_of(results, "C"), "N_t_mean": mean_of(results, "N_t"),
                "delta_N_t_mean": mean_of(results, "delta_N_t"),
+               "decision_ms": stats_ms([ms for episode in decisions for ms in episode]),
                "modes": {"perception": args.perception, "motion": args.motion, "policy": args.policy,
                          "measure_held": args.measure_held, "measure_free": args.measure_free,
                          "target": args.target, "generator": args.generator, "layout": args.layout, "boxes": args.boxes},

@@ -36,6 +36,7 @@ from ..decision import sizes_in_units
 from ..files import write_json
 from ..generators import generate, source_layout
 from . import loopback
+from .episode import stats_ms
 from .launch_cell import REPO_CONFIG, node_argv, node_parameters
 
 METRES_PER_UNIT = 0.004
@@ -103,12 +104,6 @@ class SourceWalk:
             self.open_container += 1
         else:
             self.new_episode()
-
-
-def stats_ms(values) -> dict:
-    values = np.asarray(values, float)
-    return {"p50": float(np.percentile(values, 50)), "p95": float(np.percentile(values, 95)),
-            "max": float(values.max()), "mean": float(values.mean()), "count": int(len(values))}
 
 
 def run(args) -> dict:
