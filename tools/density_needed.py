@@ -64,8 +64,9 @@ def main(argv=None) -> int:
     except (OSError, ValueError, KeyError) as e:
         print(f"density_needed: error: {e}", file=sys.stderr)
         return 2
+    quartiles = np.quantile(volumes, [0.25, 0.75])
     print(f"{len(volumes)} instances ({skipped} not fully packed, skipped); source volume in containers: "
-          f"median {np.median(volumes):.2f}, quartiles {np.quantile(volumes, 0.25):.2f}-{np.quantile(volumes, 0.75):.2f}")
+          f"median {np.median(volumes):.2f}, quartiles {quartiles[0]:.2f}-{quartiles[1]:.2f}")
     for r in rows:
         print(f"no container fuller than {r['density']:.2f}: delta_N_t >= {r['delta_N_t']:.3f}, C <= {r['C']:.3f}")
     if args.out:

@@ -33,7 +33,8 @@ def picked_pose(world_T_tip_pick: np.ndarray, world_T_tip_held: np.ndarray,
     return world_T_tip_pick @ np.linalg.inv(world_T_tip_held) @ world_T_box_held
 
 
-def worth_measuring(ids, sizes_m, poses, uncertain, mb_edges, container_m, skip, covered_too: bool = False) -> list[int]:
+def worth_measuring(ids, sizes_m, poses, uncertain, mb_edges, container_m, skip,
+                    covered_too: bool = False) -> list[int]:
     """Ids of the boxes to pick and measure when the policy packs nothing (and, in the cell's ``measure_free``,
     before each decision): an extent of theirs is uncertain,
     their certain extents alone fit the container in some orientation, nothing lies on them, they are not in

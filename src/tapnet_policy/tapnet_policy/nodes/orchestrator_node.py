@@ -391,9 +391,9 @@ class OrchestratorNode(Node):
         """(plan, failures, unshown) for the first box not in ``skip`` that its uncertain extent may have kept
         out and that, measured, the policy can place by none of ``grasps`` (faces); plan None when there is
         none. With ``covered_too`` boxes that perceived MB edges say something lies on are tried as well
-        (``held_measure.worth_measuring``). Boxes whose top face is among ``grasps`` are not tried; ``unshown`` holds the (box, top axis)
-        grasps that could not show their box (the sim refuses to lift a box another lies on: until the scene changes, so
-        would the next try).
+        (``held_measure.worth_measuring``). Boxes whose top face is among ``grasps`` are not tried;
+        ``unshown`` holds the (box, top axis) grasps that could not show their box (the sim refuses to lift a
+        box another lies on: until the scene changes, so would the next try).
 
         The boxes measured and found to fit nowhere are not excluded from the scene: a box measured held does
         not change size in a fresh capture, and excluded they made the episode capture and measure them all
