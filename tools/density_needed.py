@@ -22,6 +22,8 @@ import sys
 
 import numpy as np
 
+from tapnet_policy.files import write_json
+
 
 def source_volumes(doc: dict) -> tuple[np.ndarray, int]:
     """Each fully packed instance's source volume in containers, and how many were skipped as not packed."""
@@ -70,8 +72,7 @@ def main(argv=None) -> int:
     for r in rows:
         print(f"no container fuller than {r['density']:.2f}: delta_N_t >= {r['delta_N_t']:.3f}, C <= {r['C']:.3f}")
     if args.out:
-        with open(args.out, "w", encoding="utf-8") as f:
-            json.dump({"instances": len(volumes), "skipped": skipped, "rows": rows}, f, indent=1)
+        write_json(args.out, {"instances": len(volumes), "skipped": skipped, "rows": rows})
     return 0
 
 
