@@ -43,8 +43,8 @@ def worth_measuring(ids, sizes_m, poses, uncertain, mb_edges, container_m, skip,
 
     ``covered_too`` takes boxes that perceived ``mb_edges`` say something lies on as well: the last resort
     when not even an empty container takes a box. Those edges come from guessed hidden extents and can be
-    wrong, and the cell would otherwise leave every box behind (in the cell benchmark a box merged with its
-    neighbour's edge looked 0.43 m tall, which no container takes, and a box beside it seemed to lie on it).
+    wrong, and the cell would otherwise leave every box behind (in the cell benchmark a box's hidden height
+    was guessed as 0.43 m, which no container takes, and a box leaning beside it seemed to lie on it).
 
     Not only boxes too large for an empty container: a box whose guessed height is 0.3 m instead of 0.13 m
     fits an empty container but not the room left in a part-filled one, and leaving it out closes that
