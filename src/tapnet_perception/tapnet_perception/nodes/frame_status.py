@@ -6,8 +6,8 @@ empty scene instead would tell the cell the source is empty. So the refusal has 
 else, and ``/diagnostics`` (``diagnostic_msgs/DiagnosticArray``) is where ROS tools (rqt_robot_monitor,
 Foxglove) and an integrator's monitoring look for a sensor's health. One status per frame: level OK for
 a clean frame (an empty source area included), WARN for one used with a caveat (boxes cut by the image
-border, container cells out of view), ERROR for one refused; its ``frame_stamp_ns`` value names the frame, so the cell can stop waiting
-for a result that will not come and capture again.
+border, container cells out of view), ERROR for one refused; its ``frame_stamp_ns`` value names the
+frame, so the cell can stop waiting for a result that will not come and capture again.
 """
 from __future__ import annotations
 

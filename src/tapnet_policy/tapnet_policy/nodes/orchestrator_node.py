@@ -20,8 +20,8 @@ policy packs nothing, a box that its uncertain extent may have kept out is picke
 from then on (``tapnet_perception.measured_boxes``); the orchestrator takes only scenes that include its
 latest measurements. A frame the perception nodes refuse (``/diagnostics``,
 ``tapnet_perception.nodes.frame_status``) is captured again at once, as one that never arrives is after a
-third of ``timeout_s``; three captures without a result give up. Each finished episode prints one ``CELL_EVENT {json}`` line
-and writes ``<out_dir>/episode_<k>.png``; its ``phase_s`` says where the episode's wall time went (reset,
+third of ``timeout_s``; three captures without a result give up. Each finished episode prints one
+``CELL_EVENT {json}`` line and writes ``<out_dir>/episode_<k>.png``; its ``phase_s`` says where the episode's wall time went (reset,
 perceive, check, ask, measure, execute, capture, render; seconds).
 """
 from __future__ import annotations
