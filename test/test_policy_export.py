@@ -1,4 +1,5 @@
 """Export of the actor, the loader's errors, and the ``tapnet++`` policies in the benchmark."""
+import copy
 import json
 
 import numpy as np
@@ -17,6 +18,7 @@ from tapnet_policy.learned import NetworkPolicy, argmax_pair
 from tapnet_policy.network import Actor, NetworkConfig, TapNetPP
 from tapnet_policy.policies import make_policy, shipped_model
 from tapnet_policy.policy_io import ModelFileError, exported_weights, load_policy
+from tapnet_policy.search import rollout_scores
 from tapnet_policy.settings import Target
 
 from test_policy_network import seeded_states
@@ -149,7 +151,7 @@ def test_search__never_ends_worse_than_argmax_and_k1_is_argmax(exported):
     assert k1 == plain
     assert all((-s["N_t"], s["C"]) >= (-a["N_t"], a["C"]) for s, a in zip(k3, plain))
     assert make_policy(f"tapnet++-search:{path}@3").k == 3
-    with pytest.raises(ValueError, match="is not K or K/D"):
+    with pytest.raises(ValueError, match="is not K, K/D, KhH or K/DhH"):
         make_policy(f"tapnet++-search:{path}@many")
 
 
@@ -172,9 +174,24 @@ def test_search__limited_to_container_openings_is_argmax_after_them_and_never_wo
             plain.step(*argmax.select(plain))
         searched, base = env.metrics(), plain.metrics()
         assert (-searched.N_t, searched.C) >= (-base.N_t, base.C)
-    for bad in ("@3/", "@3/x", "@3/0"):
-        with pytest.raises(ValueError, match="K or K/D|at least 1 placement"):
+    for bad in ("@3/", "@3/x", "@3/0", "@3h", "@3h0", "@3/1h0"):
+        with pytest.raises(ValueError, match="K, K/D, KhH or K/DhH|at least 1 placement|at least 1 step"):
             make_policy(f"tapnet++-search:{path}{bad}")
+
+
+def test_search__a_horizon_stops_the_rollouts_and_one_past_the_end_changes_nothing(exported):
+    _, path = exported
+    instances, config = make_instances("rand", 2, 8, 1), EnvConfig(target=Target.MULTI_LAST)
+    capped = make_policy(f"tapnet++-search:{path}@3/1h2")
+    assert (capped.k, capped.opening, capped.horizon) == (3, 1, 2)
+    runs = {spec: run_benchmark(instances, make_policy(spec), config, progress=False)["instances"]
+            for spec in (f"tapnet++-search:{path}@3", f"tapnet++-search:{path}@3h8")}
+    assert runs[f"tapnet++-search:{path}@3"] == runs[f"tapnet++-search:{path}@3h8"]  # 8 boxes: 7 steps at most
+    env = TapEnv(config)
+    env.reset(instances[0])
+    trials = [copy.deepcopy(env) for _ in range(2)]
+    rollout_scores(capped.scorer, trials, horizon=2)
+    assert [len(sum(t.placements, [])) for t in trials] == [2, 2] and not any(t.done for t in trials)
 
 
 def test_export_main__benchmarks_the_model_into_its_manifest_entry(exported, capsys):

@@ -27,7 +27,7 @@ import torch
 from tqdm import tqdm
 
 from .container import PACKING_CORNERS
-from .env import EnvConfig, TapEnv
+from .env import OBSERVATIONS, EnvConfig, TapEnv
 from .files import write_json
 from .instances import InstanceError, InstanceFile, load_instances, make_instances
 from .policies import make_policy, packing_corners_of
@@ -109,6 +109,8 @@ def _parse_args(argv):
     p.add_argument("--no-constrained-ems", action="store_true", help="original EMS only (ablation)")
     p.add_argument("--packing-corners", type=int, choices=PACKING_CORNERS, default=1,
                    help="bottom corners of an EMS a box may go to: 1 (DBL) or 4 (ablation)")
+    p.add_argument("--observation", choices=OBSERVATIONS, default="full",
+                   help="source boxes a policy knows of: every box, or those seen from above (the cell's view)")
     p.add_argument("--out", help="write the result JSON here")
     p.add_argument("--render", metavar="DIR", help="write a PNG of each packed instance here")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -140,7 +142,7 @@ def main(argv=None) -> int:
                              f"run it with --packing-corners {trained}")
         config = EnvConfig(container_size=size, target=Target(args.target), gripper_width=gripper,
                            constrained_ems=not args.no_constrained_ems,
-                           packing_corners=args.packing_corners)
+                           packing_corners=args.packing_corners, observation=args.observation)
         if args.render:
             os.makedirs(args.render, exist_ok=True)
         doc = run_benchmark(instances, policy, config, args.render, progress=not args.quiet)
@@ -151,7 +153,7 @@ def main(argv=None) -> int:
                      "instances": args.instances or f"generate {args.generate} x{args.count} "
                      f"n={args.boxes} seed={args.seed}", "set": args.set,
                      "constrained_ems": not args.no_constrained_ems,
-                     "packing_corners": args.packing_corners}
+                     "packing_corners": args.packing_corners, "observation": args.observation}
     print(format_table(doc))
     if "corner_share" in doc:
         print("placements by packing corner (DBL, far x, far y, far x and y): "

@@ -23,6 +23,7 @@ from .container import Container, Placement
 from .instances import Instance
 from .metrics import EpisodeMetrics, episode_metrics
 from .settings import Target
+from .source_view import seen_from_above
 from .stability import SHRINK
 
 
@@ -43,6 +44,18 @@ class EnvConfig:
     packing_corners: int = 1
     """Bottom corners of an EMS a box may be packed into: 1, the DBL corner (the paper's rule), or 4,
     each EMS offered once per corner (the paper's Table 11 ablation)."""
+    observation: str = "full"
+    """Which source boxes a policy knows of (:attr:`TapEnv.known`): ``full``, every box still in the
+    source (the paper's setting); ``seen``, only those a camera above the source sees
+    (:mod:`tapnet_policy.source_view`), as the cell knows them."""
+
+    def __post_init__(self):
+        if self.observation not in OBSERVATIONS:
+            raise ValueError(f"observation {self.observation!r} is not one of {OBSERVATIONS}")
+
+
+OBSERVATIONS = ("full", "seen")
+"""Values of :attr:`EnvConfig.observation`."""
 
 
 @dataclass(frozen=True)
@@ -161,6 +174,7 @@ class TapEnv:
         x, y = obs.footprint(j, k)
         self.containers[c].place(box, state, self.extents[j], int(x), int(y))
         self.alive[box] = False
+        self._update_known()
         self._evaluations[c] = None
         self._observe()
         self._settle()
@@ -203,6 +217,22 @@ class TapEnv:
         self.alive = np.ones(self.n, dtype=bool)
         self.state_filter = (np.ones(self.n * N_STATES, dtype=bool) if state_filter is None
                              else np.asarray(state_filter, dtype=bool))
+        self._update_known()
+
+    def _update_known(self) -> None:
+        """Refresh :attr:`known` and :attr:`known_count` after the source changed.
+
+        ``known (n,) bool``: the boxes a policy's network reads. ``known_count``: what its counts are
+        divided by. Under the ``full`` observation these are the alive boxes and the instance's
+        size. Under ``seen`` they are the alive boxes a camera above the source sees, and their
+        number, as in the state the cell restores from its perceived boxes (where every box is
+        seen). A restored state has no instance positions and is seen whole.
+        """
+        if self.config.observation == "seen" and self.instance is not None:
+            self.known = seen_from_above(self.instance.sizes, self.instance.positions, self.alive)
+            self.known_count = max(1, int(self.known.sum()))
+        else:
+            self.known, self.known_count = self.alive.copy(), self.n
 
     def _open_container(self, capacity: int | None = None) -> None:
         """Add an empty container with room for ``capacity`` boxes (default: the source's)."""
@@ -220,7 +250,8 @@ class TapEnv:
     def _observe(self) -> None:
         alive_states = np.repeat(self.alive, N_STATES)
         access, state_rows = source_state(self.precedence, self.alive)  # (n, 3), (6 n, 2, n)
-        accessible = alive_states & self.state_filter & access[
+        # Only a known box can be chosen (under the seen observation a box under others is not).
+        accessible = np.repeat(self.known, N_STATES) & self.state_filter & access[
             np.arange(self.n * N_STATES) // N_STATES, np.tile(np.arange(N_STATES) // 2, self.n)]
         usable = self._usable()
         for c in usable:

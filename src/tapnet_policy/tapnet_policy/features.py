@@ -94,20 +94,20 @@ def features(env: TapEnv, action: str = "pair") -> Features:
     obs = env.observation
     size = np.asarray(env.config.container_size, dtype=np.float32)
     volume = float(size.prod())
-    alive = np.flatnonzero(env.alive)
+    alive = np.flatnonzero(env.known)
     nb = len(alive)
     rows = (N_STATES * alive[:, None] + np.arange(N_STATES)).ravel()
     # States 0, 2, 4 of a box stand on its X, Y, Z axis: their rows hold P^M and P^XA, P^YA, P^ZA.
     by_axis = obs.state_precedence[N_STATES * alive[:, None] + np.array([0, 2, 4])]  # (nb, 3, 2, n)
     prec = np.concatenate([by_axis[:, :1, 0], by_axis[:, :, 1]], axis=1)[:, :, alive]
     newest = env.containers[-1]
-    global_ = np.array([nb / env.n, env.volumes[alive].sum() / volume,
+    global_ = np.array([nb / env.known_count, env.volumes[alive].sum() / volume,
                         newest.packed_volume / volume, newest.heightmap.max() / size[2]],
                        dtype=np.float32)
     local = env.sizes[alive].astype(np.float32)
     boxes = np.concatenate([local / size, local.prod(axis=1, keepdims=True) / volume,
                             obs.state_accessible[N_STATES * alive[:, None] + np.array([0, 2, 4])],
-                            prec.sum(axis=2) / env.n,
+                            prec.sum(axis=2) / env.known_count,
                             np.broadcast_to(global_, (nb, GLOBAL_FEATURES))], axis=1)
     b = obs.state_sizes[rows].astype(np.float32)
     axis = np.eye(3, dtype=np.float32)[np.tile(np.arange(N_STATES) // 2, nb)]

@@ -4,15 +4,16 @@
 - ``tapnet++:PATH``: the exported TAP-Net++ actor at ``PATH``, argmax decoding.
 - ``tapnet++``: the shipped model of ``models/manifest.json`` trained for the requested source kind
   and target setting (both must then be given).
-- ``tapnet++-search[:PATH][@K[/D]]``: the same model with rollout search over its top ``K`` pairs
+- ``tapnet++-search[:PATH][@K[/D][hH]]``: the same model with rollout search over its top ``K`` pairs
   (:mod:`tapnet_policy.search`, default ``K`` = 4), at every decision or only at the first ``D``
-  placements of each container.
+  placements of each container, each rollout to the end or at most ``H`` steps long.
 - ``tapnet[:PATH]``: the TAP-Net baseline (paper sec. 4.2), a model trained with ``--action state``:
   it chooses the box state, the Greedy EMS rule places it.
 """
 from __future__ import annotations
 
 import os
+import re
 from typing import Protocol
 
 from .baselines import HEURISTICS
@@ -36,6 +37,8 @@ LEARNED = {"tapnet++": "pair", "tapnet++-search": "pair", "tapnet": "state"}
 """Learned policy names and the action their model must have been trained for."""
 SEARCH_BUDGET = 4
 """Default ``K`` of ``tapnet++-search``."""
+SEARCH_SPEC = re.compile(r"(\d+)(?:/(\d+))?(?:h(\d+))?")
+"""``K[/D][hH]`` after the ``@`` of a ``tapnet++-search`` spec: candidates, opening, horizon."""
 MODELS_DIR = os.environ.get("TAPNET_MODELS_DIR") or os.path.normpath(
     os.path.join(os.path.dirname(__file__), "..", "..", "..", "models"))
 """Where the shipped models and their manifest lie: ``$TAPNET_MODELS_DIR`` when set (an installed
@@ -87,13 +90,13 @@ def make_policy(spec: str, seed: int = 0, target: Target | None = None,
     if k is not None and name != "tapnet++-search":
         raise ValueError(f"policy {spec!r}: only tapnet++-search takes a budget (@K)")
     if name in LEARNED:
-        budget, opening = SEARCH_BUDGET, None
+        budget, opening, horizon = SEARCH_BUDGET, None, None
         if k is not None:
-            k, slash, depth = k.partition("/")
-            if not k.isdigit() or (slash and not depth.isdigit()):
-                raise ValueError(f"policy {spec!r}: search budget {k}{slash}{depth} is not K or K/D "
+            match = SEARCH_SPEC.fullmatch(k)
+            if match is None:
+                raise ValueError(f"policy {spec!r}: search budget {k} is not K, K/D, KhH or K/DhH "
                                  f"with whole numbers")
-            budget, opening = int(k), int(depth) if slash else None
+            budget, opening, horizon = (None if g is None else int(g) for g in match.groups())
         if not artifact:
             if target is None or source is None:
                 raise ValueError(f"policy {name!r} without a model file needs the source and target")
@@ -104,10 +107,10 @@ def make_policy(spec: str, seed: int = 0, target: Target | None = None,
             raise ModelFileError(f"{artifact}: trained to choose a {trained_for!r}, but policy {name!r} "
                                  f"needs a model that chooses a {LEARNED[name]!r} (see --action of tapnet-train)")
         if name == "tapnet++-search":
-            return RolloutSearch(scorer, budget, spec, opening)
+            return RolloutSearch(scorer, budget, spec, opening, horizon)
         return NetworkPolicy(scorer, spec, LEARNED[name])
     if name not in HEURISTICS:
-        known = sorted(HEURISTICS) + ["tapnet++[:MODEL.pt]", "tapnet++-search[:MODEL.pt][@K[/D]]",
+        known = sorted(HEURISTICS) + ["tapnet++[:MODEL.pt]", "tapnet++-search[:MODEL.pt][@K[/D][hH]]",
                                       "tapnet[:MODEL.pt]"]
         raise ValueError(f"unknown policy {name!r}; known: {', '.join(known)}")
     if artifact:

@@ -148,6 +148,9 @@ class Args:
     packing_corners: int = 1
     """Bottom corners of an EMS a box may be packed into, 1 (DBL) or 4 (the packing-corner ablation,
     :class:`tapnet_policy.env.EnvConfig`)."""
+    observation: str = "full"
+    """Which source boxes the network reads, ``full`` or ``seen`` (only those a camera above the
+    source sees, as in the cell; :class:`tapnet_policy.env.EnvConfig`). Validation uses it too."""
     action: str = "pair"
     """``pair``: TAP-Net++; ``state``: the TAP-Net baseline, which chooses the box state and places
     it by the Greedy EMS rule (:data:`tapnet_policy.features.ACTIONS`)."""
@@ -193,7 +196,7 @@ class Args:
     @property
     def env_config(self) -> EnvConfig:
         return EnvConfig(target=self.target, constrained_ems=self.constrained_ems,
-                         packing_corners=self.packing_corners)
+                         packing_corners=self.packing_corners, observation=self.observation)
 
 
 LOG_FIELDS = ["phase", "update", "steps", "minutes", "train_C", "loss", "value_loss", "entropy",
@@ -496,7 +499,7 @@ def train(args: Args, argv: list[str] | None = None) -> dict:
                         "precedence_attention": args.precedence_attention,
                         "joint_pairs": args.joint_pairs, "cross_layers": args.cross_layers},
             "action": args.action, "constrained_ems": args.constrained_ems,
-            "packing_corners": args.packing_corners,
+            "packing_corners": args.packing_corners, "observation": args.observation,
             "initialised_from": args.init_from or None})
     return state["best"]
 

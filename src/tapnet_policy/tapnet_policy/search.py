@@ -3,7 +3,9 @@
 At every decision the ``k`` valid pairs with the highest logits are each tried on a copy of the
 environment, which is then packed to the end by argmax decoding; the pair whose rollout ends with
 the best final packing (:func:`final_key`) is played.
-With ``k = 1`` this is plain argmax. The cost grows as ``k`` times the remaining episode length.
+With ``k = 1`` this is plain argmax. The cost grows as ``k`` times the remaining episode length;
+a ``horizon`` stops every rollout after that many argmax steps and ranks where it got to, which
+bounds a decision's cost by ``k`` times the horizon whatever the number of boxes.
 
 The search can be limited to each container's opening: its first ``opening`` placements, argmax
 after them. That is where its gain lies (``tools/search_gain_by_step.py``): the first box decides the
@@ -54,14 +56,17 @@ def final_key(env: TapEnv) -> tuple[float, ...]:
     return (-m.N_t, m.C, fill, -sealed)
 
 
-def rollout_scores(scorer: Scorer, envs: list[TapEnv]) -> list[tuple[float, float]]:
-    """Pack every environment (copies: they are consumed) to the end by argmax; their final keys.
+def rollout_scores(scorer: Scorer, envs: list[TapEnv], horizon: int | None = None) -> list[tuple[float, ...]]:
+    """Pack every environment (copies: they are consumed) by argmax to the end, or for at most
+    ``horizon`` steps; their keys (:func:`final_key`, of the packing so far where a rollout stopped).
 
     The rollouts advance in lockstep, so each step is one batched network call for all of them.
     """
-    while live := [env for env in envs if not env.done]:
+    steps = 0
+    while (live := [env for env in envs if not env.done]) and (horizon is None or steps < horizon):
         for env, pair in zip(live, argmax_pairs(scorer, [features(env) for env in live])):
             env.step(*pair)
+        steps += 1
     return [final_key(env) for env in envs]
 
 
@@ -70,9 +75,9 @@ def in_opening(env: TapEnv, opening: int | None) -> bool:
     return not opening or len(env.containers[-1].placements) < opening
 
 
-def scored_candidates(scorer: Scorer, env: TapEnv, k: int) -> tuple[list, list, int]:
-    """The top-``k`` pairs, the final key of each one's argmax rollout, and the index of the best
-    (ties to the higher logit)."""
+def scored_candidates(scorer: Scorer, env: TapEnv, k: int, horizon: int | None = None) -> tuple[list, list, int]:
+    """The top-``k`` pairs, the key of each one's argmax rollout (at most ``horizon`` steps), and the
+    index of the best (ties to the higher logit)."""
     candidates = top_pairs(scorer, env, k)
     if len(candidates) == 1:
         return candidates, [None], 0
@@ -81,26 +86,30 @@ def scored_candidates(scorer: Scorer, env: TapEnv, k: int) -> tuple[list, list, 
         trial = copy.deepcopy(env)
         trial.step(*pair)
         trials.append(trial)
-    scores = rollout_scores(scorer, trials)
+    scores = rollout_scores(scorer, trials, horizon)
     return candidates, scores, max(range(len(candidates)), key=lambda i: (scores[i], -i))
 
 
-def search_pair(scorer: Scorer, env: TapEnv, k: int) -> tuple[int, int]:
+def search_pair(scorer: Scorer, env: TapEnv, k: int, horizon: int | None = None) -> tuple[int, int]:
     """The best of the top-``k`` pairs by their argmax rollouts (ties to the higher logit)."""
-    candidates, _, best = scored_candidates(scorer, env, k)
+    candidates, _, best = scored_candidates(scorer, env, k, horizon)
     return candidates[best]
 
 
 class RolloutSearch:
     """Benchmark policy: the best of ``k`` argmax rollouts (:func:`search_pair`), at every decision
-    or, with ``opening``, only while the newest container holds fewer than ``opening`` boxes."""
+    or, with ``opening``, only while the newest container holds fewer than ``opening`` boxes; each
+    rollout at most ``horizon`` steps long (``None``: to the end)."""
 
-    def __init__(self, scorer: Scorer, k: int, name: str, opening: int | None = None):
+    def __init__(self, scorer: Scorer, k: int, name: str, opening: int | None = None,
+                 horizon: int | None = None):
         if k < 1:
             raise ValueError(f"search budget k must be at least 1, got {k}")
         if opening is not None and opening < 1:
             raise ValueError(f"search opening must be at least 1 placement, got {opening}")
-        self.scorer, self.k, self.name, self.opening = scorer, k, name, opening
+        if horizon is not None and horizon < 1:
+            raise ValueError(f"search horizon must be at least 1 step, got {horizon}")
+        self.scorer, self.k, self.name, self.opening, self.horizon = scorer, k, name, opening, horizon
 
     def select(self, env: TapEnv) -> tuple[int, int]:
-        return search_pair(self.scorer, env, self.k if in_opening(env, self.opening) else 1)
+        return search_pair(self.scorer, env, self.k if in_opening(env, self.opening) else 1, self.horizon)
