@@ -38,3 +38,24 @@ def test_paired_difference__runs_on_other_instances_are_refused():
     with pytest.raises(ValueError, match="no 'delta_N_t'"):
         paired.paired_difference({"instances": [{"id": "x", "delta_N_t": None}]},
                                  {"instances": [{"id": "x", "delta_N_t": 1.0}]}, key="delta_N_t")
+
+
+def test_paired_difference__pools_cell_summaries_of_several_seeds(tmp_path, capsys):
+    def summary(seed, cs):
+        return {"seed": seed, "episodes": [{"episode": e, "C": c} for e, c in enumerate(cs)]}
+    files = []
+    for name, doc in [("a0", summary(0, [0.5, 0.6])), ("b0", summary(0, [0.55, 0.6])),
+                      ("a1", summary(1, [0.4])), ("b1", summary(1, [0.38]))]:
+        files.append(tmp_path / f"{name}.json")
+        files[-1].write_text(json.dumps(doc))
+    out = tmp_path / "d.json"
+    assert paired.main([str(f) for f in files] + ["--out", str(out)]) == 0
+    result = json.loads(out.read_text())
+    assert result["instances"] == 3
+    assert result["mean"] == pytest.approx((0.05 + 0.0 - 0.02) / 3)
+    assert result["higher"] == pytest.approx(1 / 3) and result["lower"] == pytest.approx(1 / 3)
+    with pytest.raises(ValueError, match="in two runs of one side"):
+        paired.paired_difference([summary(0, [0.5]), summary(0, [0.6])], [summary(0, [0.5])])
+    with pytest.raises(SystemExit):
+        paired.main([str(files[0])])
+    assert "in pairs" in capsys.readouterr().err

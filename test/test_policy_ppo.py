@@ -114,6 +114,18 @@ def test_tapnet_train__smoke_run_writes_checkpoint_log_curve_and_export_then_res
     assert rows[1]["val_C"] and float(rows[1]["val_C"]) > 0
 
 
+def test_tapnet_train__anneal_lr_decays_the_step_size_towards_zero_over_the_budget(tmp_path):
+    run = tmp_path / "run"
+    assert ppo.main(["--setting", "rand-single", "--boxes", "6", "--num-envs", "2", "--rollout-steps", "4",
+                     "--minibatch-size", "8", "--num-workers", "0", "--eval-every", "100",
+                     "--eval-instances", "1", "--run-dir", str(run), "--minutes", "0.2",
+                     "--learning-rate", "1e-3", "--anneal-lr"]) == 0
+    with open(run / "log.csv", newline="") as f:
+        rates = [float(r["learning_rate"]) for r in csv.DictReader(f) if r["phase"] == "ppo"]
+    assert len(rates) >= 3 and rates == sorted(rates, reverse=True) and rates[0] < 1e-3
+    assert rates[-1] < 0.5e-3  # the run ends past half of its budget
+
+
 def test_tapnet_train__search_distillation_follows_ppo_and_its_labels_are_valid_search_choices(tmp_path):
     run, model = tmp_path / "run", tmp_path / "models" / "m.pt"
     assert ppo.main(["--setting", "rand-single", "--boxes", "6", "--num-envs", "2", "--rollout-steps", "4",

@@ -88,6 +88,10 @@ class Args:
     """Environments packing the same instance with ``--advantage group``; divides ``num_envs``."""
     learning_rate: float = 3e-4
     """Adam step size (PPO and behaviour cloning); a resume takes the one it is given."""
+    anneal_lr: bool = False
+    """Decay the PPO step size linearly from ``learning_rate`` to zero by the end of the PPO time
+    budget (CleanRL's ``anneal_lr``): late updates then refine the policy instead of moving it about
+    the plateau by a full step."""
     update_epochs: int = 4
     """Passes over each batch."""
     minibatch_size: int = 128
@@ -200,7 +204,8 @@ class Args:
 
 
 LOG_FIELDS = ["phase", "update", "steps", "minutes", "train_C", "loss", "value_loss", "entropy",
-              "approx_kl", "clip_fraction", "val_C", "val_N_t", "val_delta_N_t", "search_C", "agreement"]
+              "approx_kl", "clip_fraction", "val_C", "val_N_t", "val_delta_N_t", "search_C", "agreement",
+              "learning_rate"]
 """Columns of ``log.csv``; a distillation row's ``train_C`` is of the episodes played by argmax."""
 
 
@@ -453,12 +458,17 @@ def train(args: Args, argv: list[str] | None = None) -> dict:
             else:
                 r = gae_rollout(net, pool, feats, args)
                 feats, finals = r["next_features"], r["finals"]
+            if args.anneal_lr:
+                left = max(0.0, ppo_deadline - time.time()) / (ppo_deadline - start)
+                for group in optimizer.param_groups:
+                    group["lr"] = args.learning_rate * left
             stats = ppo_update(net, optimizer, r["batch"], r["rows_k"], r["logprobs"], r["advantages"],
                                r["returns"], args)
             state["update"] += 1
             state["steps"] += len(r["batch"])
             row = {"phase": "ppo", "update": state["update"], "steps": state["steps"],
-                   "train_C": f"{np.mean(finals):.4f}" if finals else "", **stats}
+                   "train_C": f"{np.mean(finals):.4f}" if finals else "",
+                   "learning_rate": f"{optimizer.param_groups[0]['lr']:.3g}", **stats}
             if state["update"] % args.eval_every == 0:
                 val = checkpoint()
                 row.update({"val_C": val["C"], "val_N_t": val["N_t"], "val_delta_N_t": val["delta_N_t"]})
