@@ -3,7 +3,8 @@
 Only the boxes still in the source enter the network (``nb`` of them, with their ``Ns = 6 nb`` packing
 states; :attr:`~tapnet_policy.env.TapEnv.known`, which under the ``seen`` observation keeps only
 those a camera above the source sees): a packed box can never be chosen again and no longer blocks
-anything, so dropping it changes no valid pair and makes later decisions cheaper. Lengths are divided by the container size, volumes by its volume.
+anything, so dropping it changes no valid pair and makes later decisions cheaper. Lengths are
+divided by the container size, volumes by its volume.
 
 Layout version :data:`LAYOUT_VERSION` names this exact set of fields and their order; an exported
 model records it, and the loader refuses a model made for another layout.
