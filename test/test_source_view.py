@@ -59,3 +59,14 @@ def test_seen_observation__packs_every_box_and_full_is_the_alive_set(observation
 def test_observation__unknown_name_is_refused():
     with pytest.raises(ValueError, match="observation 'all' is not one of"):
         EnvConfig(observation="all")
+
+
+def test_stop_revealing__a_rollout_copy_packs_only_the_boxes_known_when_it_started():
+    env = TapEnv(EnvConfig(target=Target.MULTI_LAST, observation="seen"))
+    env.reset(Instance("stack", SIZES, POSITIONS))
+    env.stop_revealing()
+    while not env.done:
+        j, k = map(int, np.argwhere(env.observation.valid)[0])
+        env.step(j, k)
+    assert set(np.flatnonzero(~env.alive)) == {1, 3, 4}  # boxes 0 and 2, under them, stay unseen
+    assert len(env.containers) == 1 and not env.stuck  # it ends where the known boxes end

@@ -217,6 +217,7 @@ class TapEnv:
         self.alive = np.ones(self.n, dtype=bool)
         self.state_filter = (np.ones(self.n * N_STATES, dtype=bool) if state_filter is None
                              else np.asarray(state_filter, dtype=bool))
+        self.reveals = True
         self._update_known()
 
     def _update_known(self) -> None:
@@ -229,10 +230,20 @@ class TapEnv:
         seen). A restored state has no instance positions and is seen whole.
         """
         if self.config.observation == "seen" and self.instance is not None:
-            self.known = seen_from_above(self.instance.sizes, self.instance.positions, self.alive)
+            seen = seen_from_above(self.instance.sizes, self.instance.positions, self.alive)
+            self.known = seen if self.reveals else self.known & self.alive
             self.known_count = max(1, int(self.known.sum()))
         else:
             self.known, self.known_count = self.alive.copy(), self.n
+
+    def stop_revealing(self) -> None:
+        """From now on, treat the boxes known now as all there are: a picked box uncovers nothing.
+
+        A lookahead from the cell's view must not see the boxes under the ones it packs, which the
+        cell's camera sees only once they are really picked: a rollout search's copies stop revealing
+        (:mod:`tapnet_policy.search`). No effect under the ``full`` observation.
+        """
+        self.reveals = False
 
     def _open_container(self, capacity: int | None = None) -> None:
         """Add an empty container with room for ``capacity`` boxes (default: the source's)."""
@@ -274,7 +285,7 @@ class TapEnv:
 
     def _settle(self) -> None:
         """Apply the target setting's rules: end the episode, or open a new container."""
-        if not self.alive.any():
+        if not self.known.any():  # every box packed (or, for a copy that stopped revealing, every one known)
             self.done = True
             return
         if self.observation.valid.any():

@@ -84,6 +84,7 @@ def scored_candidates(scorer: Scorer, env: TapEnv, k: int, horizon: int | None =
     trials = []
     for pair in candidates:
         trial = copy.deepcopy(env)
+        trial.stop_revealing()  # from the cell's view a rollout packs only the boxes seen now
         trial.step(*pair)
         trials.append(trial)
     scores = rollout_scores(scorer, trials, horizon)
