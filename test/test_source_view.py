@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from tapnet_perception.precedence import extract_precedence
 from tapnet_policy.env import EnvConfig, TapEnv
 from tapnet_policy.features import features
 from tapnet_policy.instances import Instance, make_instances
@@ -70,3 +71,16 @@ def test_stop_revealing__a_rollout_copy_packs_only_the_boxes_known_when_it_start
         env.step(j, k)
     assert set(np.flatnonzero(~env.alive)) == {1, 3, 4}  # boxes 0 and 2, under them, stay unseen
     assert len(env.containers) == 1 and not env.stuck  # it ends where the known boxes end
+
+
+def test_stop_revealing__a_restored_copy_packs_no_box_of_guessed_size():
+    sizes = np.array([[20, 20, 10], [30, 30, 10], [10, 10, 40]])
+    env = TapEnv(EnvConfig(target=Target.MULTI_LAST))
+    env.restore(sizes, extract_precedence(sizes, np.array([[0, 0, 0], [40, 0, 0], [80, 0, 0]])), [[]],
+                sure=np.array([True, False, True]))
+    assert env.known.all() and len(features(env).boxes) == 3  # the decision itself reads every box
+    env.stop_revealing()
+    while not env.done:
+        j, k = map(int, np.argwhere(env.observation.valid)[0])
+        env.step(j, k)
+    assert env.alive.tolist() == [False, True, False] and not env.stuck

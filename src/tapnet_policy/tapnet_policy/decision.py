@@ -128,9 +128,10 @@ def matching_axes(world_T_a: np.ndarray, world_T_b: np.ndarray) -> np.ndarray:
 
 
 def restore(env: TapEnv, sizes_units: np.ndarray, prec: Precedence, placements: list[list[Placement]],
-            states: np.ndarray) -> None:
-    """Rebuild ``env`` for one decision: the perceived source, the packed containers, the allowed states."""
-    env.restore(sizes_units, prec, placements, state_filter=states)
+            states: np.ndarray, sure: np.ndarray | None = None) -> None:
+    """Rebuild ``env`` for one decision: the perceived source, the packed containers, the allowed states,
+    and which boxes' sizes are sure (none of their extents a guess)."""
+    env.restore(sizes_units, prec, placements, state_filter=states, sure=sure)
 
 
 def decide(env: TapEnv, policy, faces: np.ndarray, world_T_boxes: np.ndarray) -> Decision | None:

@@ -130,14 +130,16 @@ class TapEnv:
         return self.observation
 
     def restore(self, sizes, precedence: Precedence, placements: list[list[Placement]],
-                state_filter: np.ndarray | None = None) -> Observation:
+                state_filter: np.ndarray | None = None, sure: np.ndarray | None = None) -> Observation:
         """Rebuild a live cell's state: a perceived source and containers already packed.
 
         The cell re-perceives its source after every pick, so the boxes (``sizes (n, 3)`` in grid
         units, as perceived, with their ``precedence``) are new each time, while the containers hold
         what was really placed; ``placements`` replays them, one list a container, the last one open.
         ``state_filter (6 n,)`` bool restricts the states a decision may use (the re-evaluation of a
-        box already held along one axis). A perceived box that fits the container in no orientation
+        box already held along one axis). ``sure (n,)`` bool marks the boxes whose every extent was
+        seen or measured (default: all); a rollout search packs only those (:meth:`stop_revealing`).
+        A perceived box that fits the container in no orientation
         (an estimated hidden extent can be far off) stays in the source as a blocker but none of its
         states is valid; ``self.unpackable`` lists such boxes. Containers are not opened here: when
         nothing fits, the observation has no valid pair and the cell decides.
@@ -149,7 +151,7 @@ class TapEnv:
         if state_filter is not None:
             allowed &= np.asarray(state_filter, dtype=bool)
         self.instance = None
-        self._set_source(sizes, precedence, allowed)
+        self._set_source(sizes, precedence, allowed, sure)
         self.containers, self._evaluations = [], []
         for packed in placements or [[]]:
             self._open_container(capacity=len(packed) + self.n)
@@ -208,7 +210,7 @@ class TapEnv:
                              f"{list(self.config.container_size)} in no orientation")
         return sizes
 
-    def _set_source(self, sizes: np.ndarray, precedence: Precedence, state_filter=None) -> None:
+    def _set_source(self, sizes: np.ndarray, precedence: Precedence, state_filter=None, sure=None) -> None:
         self.n = len(sizes)
         self.sizes = sizes
         self.extents = oriented_sizes(sizes)
@@ -217,6 +219,7 @@ class TapEnv:
         self.alive = np.ones(self.n, dtype=bool)
         self.state_filter = (np.ones(self.n * N_STATES, dtype=bool) if state_filter is None
                              else np.asarray(state_filter, dtype=bool))
+        self.sure = np.ones(self.n, dtype=bool) if sure is None else np.asarray(sure, dtype=bool).reshape(self.n)
         self.reveals = True
         self._update_known()
 
@@ -229,21 +232,26 @@ class TapEnv:
         number, as in the state the cell restores from its perceived boxes (where every box is
         seen). A restored state has no instance positions and is seen whole.
         """
-        if self.config.observation == "seen" and self.instance is not None:
-            seen = seen_from_above(self.instance.sizes, self.instance.positions, self.alive)
-            self.known = seen if self.reveals else self.known & self.alive
-            self.known_count = max(1, int(self.known.sum()))
+        seen_view = self.config.observation == "seen" and self.instance is not None
+        if not self.reveals:
+            self.known = self.known & self.alive
+        elif seen_view:
+            self.known = seen_from_above(self.instance.sizes, self.instance.positions, self.alive)
         else:
-            self.known, self.known_count = self.alive.copy(), self.n
+            self.known = self.alive.copy()
+        self.known_count = max(1, int(self.known.sum())) if seen_view else self.n
 
     def stop_revealing(self) -> None:
-        """From now on, treat the boxes known now as all there are: a picked box uncovers nothing.
+        """From now on, treat the known boxes whose size is sure as all there are: a picked box
+        uncovers nothing, and a box of guessed size (``restore``'s ``sure``) is never packed.
 
         A lookahead from the cell's view must not see the boxes under the ones it packs, which the
-        cell's camera sees only once they are really picked: a rollout search's copies stop revealing
-        (:mod:`tapnet_policy.search`). No effect under the ``full`` observation.
+        cell's camera sees only once they are really picked, nor plan with a box whose hidden extent
+        is a guess, which the cell measures before it may be placed: a rollout search's copies stop
+        revealing (:mod:`tapnet_policy.search`). The box being decided is placed first, whatever it is.
         """
         self.reveals = False
+        self.known = self.known & self.sure
 
     def _open_container(self, capacity: int | None = None) -> None:
         """Add an empty container with room for ``capacity`` boxes (default: the source's)."""

@@ -50,12 +50,14 @@ unmatched with the recorder on a loaded machine, took two markers with it (a CI 
 
 @dataclass(frozen=True)
 class Scene:
-    """A received ``SourceScene`` as arrays: box ids (n,), sizes (n, 3) m, world_T_box (n, 4, 4), precedence."""
+    """A received ``SourceScene`` as arrays: box ids (n,), sizes (n, 3) m, world_T_box (n, 4, 4), which
+    boxes have an estimated extent (n,), precedence."""
 
     msg: SourceScene
     ids: np.ndarray
     sizes_m: np.ndarray
     poses: np.ndarray
+    uncertain: np.ndarray
     prec: Precedence | None
     """None when the scene's edges are invalid; ``error`` says why."""
     error: str = ""
@@ -63,10 +65,19 @@ class Scene:
     @classmethod
     def of(cls, msg: SourceScene) -> "Scene":
         ids, sizes_m, poses = box_arrays(msg.boxes)
+        uncertain = np.array([any(b.uncertain) for b in msg.boxes], dtype=bool)
         try:
-            return cls(msg, ids, sizes_m, poses, precedence_from_msgs(msg.edges, ids))
+            return cls(msg, ids, sizes_m, poses, uncertain, precedence_from_msgs(msg.edges, ids))
         except ValueError as error:
-            return cls(msg, ids, sizes_m, poses, None, str(error))
+            return cls(msg, ids, sizes_m, poses, uncertain, None, str(error))
+
+
+def sure_sizes(uncertain: np.ndarray, held: int | None) -> np.ndarray:
+    """(n,) bool: the boxes none of whose extents is an estimate; the held box is measured, so sure."""
+    sure = ~uncertain
+    if held is not None:
+        sure[held] = True
+    return sure
 
 
 def excluded_grasps(request, ids: np.ndarray) -> np.ndarray | None:
@@ -185,7 +196,8 @@ class PolicyNode(Node):
         try:
             decision.restore(self.env, decision.sizes_in_units(sizes_m, self.metres_per_unit, self.clearance_m), prec,
                              decision.placements_by_container(records, cell.open_container),
-                             decision.state_filter(faces, excluded_axes, held, any_grasp))
+                             decision.state_filter(faces, excluded_axes, held, any_grasp),
+                             sure=sure_sizes(scene.uncertain, held))
         except ValueError as error:
             return Response.INVALID_REQUEST, f"scene cannot be packed: {error}"
         chosen = decision.decide(self.env, self.policy, faces, poses)
