@@ -139,10 +139,10 @@ class TapEnv:
         ``state_filter (6 n,)`` bool restricts the states a decision may use (the re-evaluation of a
         box already held along one axis). ``sure (n,)`` bool marks the boxes whose every extent was
         seen or measured (default: all); a rollout search packs only those (:meth:`stop_revealing`).
-        A perceived box that fits the container in no orientation
-        (an estimated hidden extent can be far off) stays in the source as a blocker but none of its
-        states is valid; ``self.unpackable`` lists such boxes. Containers are not opened here: when
-        nothing fits, the observation has no valid pair and the cell decides.
+        A perceived box that fits the container in no orientation (an estimated hidden extent can be
+        far off) stays in the source as a blocker but none of its states is valid; ``self.unpackable``
+        lists such boxes. Containers are not opened here: when nothing fits, the observation has no
+        valid pair and the cell decides.
         """
         sizes = np.asarray(sizes, dtype=np.int64).reshape(-1, 3)
         fits_some_state = self._fitting_boxes(sizes)

@@ -5,7 +5,9 @@ environment, which is then packed to the end by argmax decoding; the pair whose 
 the best final packing (:func:`final_key`) is played.
 With ``k = 1`` this is plain argmax. The cost grows as ``k`` times the remaining episode length;
 a ``horizon`` stops every rollout after that many argmax steps and ranks where it got to, which
-bounds a decision's cost by ``k`` times the horizon whatever the number of boxes.
+bounds a decision's cost by ``k`` times the horizon whatever the number of boxes. A rollout copy
+stops revealing (:meth:`~tapnet_policy.env.TapEnv.stop_revealing`): it packs only the boxes known at
+the decision, and of those only the ones of sure size, as the cell knows them.
 
 The search can be limited to each container's opening: its first ``opening`` placements, argmax
 after them. That is where its gain lies (``tools/search_gain_by_step.py``): the first box decides the
