@@ -32,7 +32,7 @@ test: setup
 # The demo targets own their output folder: each run starts it afresh.
 demo: setup
 	rm -rf out/demo
-	$(VENV)/bin/tapnet-cell --episodes 1 --seed 0 --boxes 20 --target multi-last --policy tapnet++ \
+	$(VENV)/bin/tapnet-cell --episodes 1 --seed 0 --boxes 20 --target multi-last --policy tapnet++-search@2h3 \
 	  --perception rgbd --motion teleport --out out/demo
 
 demo-arm: setup
@@ -52,7 +52,7 @@ bench-demo: setup
 cell-bench: setup
 	rm -rf out/cell-bench
 	$(VENV)/bin/tapnet-cell-bench --episodes 20 --seed 0 --boxes 20 --target multi-last \
-	  --policies tapnet++ tapnet++-search@4 greedy-ems --perception rgbd --motion teleport --out out/cell-bench
+	  --policies tapnet++ tapnet++-search@2h3 greedy-ems --perception rgbd --motion teleport --out out/cell-bench
 
 soak: setup
 	rm -rf out/soak

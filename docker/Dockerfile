@@ -23,5 +23,5 @@ ENV ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST RMW_IMPLEMENTATION=rmw_fastrtps_cpp 
     FASTRTPS_DEFAULT_PROFILES_FILE=/ws/config/fastdds.xml
 COPY docker/entrypoint.sh /entrypoint.sh
 ENTRYPOINT ["/entrypoint.sh"]
-CMD ["python3", "-m", "tapnet_policy.nodes.launch_cell", "--episodes", "1", "--policy", "tapnet++", "--out", "/out", \
+CMD ["python3", "-m", "tapnet_policy.nodes.launch_cell", "--episodes", "1", "--policy", "tapnet++-search@2h3", "--out", "/out", \
      "--params", "/ws/config/cell.yaml"]

@@ -10,4 +10,4 @@ services:
       ROS_AUTOMATIC_DISCOVERY_RANGE: LOCALHOST
     volumes: ["../out/docker:/out"]
     command: ["python3", "-m", "tapnet_policy.nodes.launch_cell", "--episodes", "1", "--boxes", "20",
-              "--policy", "tapnet++", "--out", "/out", "--params", "/ws/config/cell.yaml"]
+              "--policy", "tapnet++-search@2h3", "--out", "/out", "--params", "/ws/config/cell.yaml"]
