@@ -230,7 +230,8 @@ class TapEnv:
         divided by. Under the ``full`` observation these are the alive boxes and the instance's
         size. Under ``seen`` they are the alive boxes a camera above the source sees, and their
         number, as in the state the cell restores from its perceived boxes (where every box is
-        seen). A restored state has no instance positions and is seen whole.
+        seen). A restored state has no instance positions and is seen whole. A copy that stopped
+        revealing (:meth:`stop_revealing`) only loses the boxes it packs.
         """
         seen_view = self.config.observation == "seen" and self.instance is not None
         if not self.reveals:

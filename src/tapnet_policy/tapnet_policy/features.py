@@ -26,7 +26,9 @@ LAYOUT_VERSION = 4
 """Version of the feature layout below; bump it whenever a field or its meaning changes."""
 
 GLOBAL_FEATURES = 4
-"""``[alive boxes / n, alive volume / V_t, newest container's packed volume / V_t, its top / H]``."""
+"""``[known boxes / n, their volume / V_t, newest container's packed volume / V_t, its top / H]``
+(:attr:`~tapnet_policy.env.TapEnv.known`, ``n`` its ``known_count``: the boxes still in the source and
+the instance's size, unless under the ``seen`` observation)."""
 PRECEDENCE_ROWS = 4
 """Rows of a box's precedence ``P_i = [P^M_i, P^XA_i, P^YA_i, P^ZA_i]`` (paper sec. 3.1)."""
 BOX_FEATURES = 4 + 3 + PRECEDENCE_ROWS + GLOBAL_FEATURES
@@ -53,10 +55,10 @@ EMS of a DBL-only environment, so an older model is served its first ones there 
 
 @dataclass(frozen=True)
 class Features:
-    """One state as the network reads it (``nb`` alive boxes, ``Ns = 6 nb`` box states, ``M`` EMS).
+    """One state as the network reads it (``nb`` known boxes, ``Ns = 6 nb`` box states, ``M`` EMS).
 
     - ``boxes (nb, BOX_FEATURES) float32``; ``precedence (nb, 4, nb) float32``: ``P_i`` restricted to
-      the alive boxes, ``precedence[i, r, i']`` = box ``i'`` blocks box ``i`` in row ``r``. An access
+      the known boxes, ``precedence[i, r, i']`` = box ``i'`` blocks box ``i`` in row ``r``. An access
       row holds the blockers of the face that is easier to free (``state_precedence``).
     - ``states (Ns, STATE_FEATURES) float32``; ``box_index (Ns,) int64``: each state's box row.
     - ``ems (M, EMS_FEATURES) float32``.
@@ -96,19 +98,19 @@ def features(env: TapEnv, action: str = "pair") -> Features:
     obs = env.observation
     size = np.asarray(env.config.container_size, dtype=np.float32)
     volume = float(size.prod())
-    alive = np.flatnonzero(env.known)
-    nb = len(alive)
-    rows = (N_STATES * alive[:, None] + np.arange(N_STATES)).ravel()
+    known = np.flatnonzero(env.known)
+    nb = len(known)
+    rows = (N_STATES * known[:, None] + np.arange(N_STATES)).ravel()
     # States 0, 2, 4 of a box stand on its X, Y, Z axis: their rows hold P^M and P^XA, P^YA, P^ZA.
-    by_axis = obs.state_precedence[N_STATES * alive[:, None] + np.array([0, 2, 4])]  # (nb, 3, 2, n)
-    prec = np.concatenate([by_axis[:, :1, 0], by_axis[:, :, 1]], axis=1)[:, :, alive]
+    by_axis = obs.state_precedence[N_STATES * known[:, None] + np.array([0, 2, 4])]  # (nb, 3, 2, n)
+    prec = np.concatenate([by_axis[:, :1, 0], by_axis[:, :, 1]], axis=1)[:, :, known]
     newest = env.containers[-1]
-    global_ = np.array([nb / env.known_count, env.volumes[alive].sum() / volume,
+    global_ = np.array([nb / env.known_count, env.volumes[known].sum() / volume,
                         newest.packed_volume / volume, newest.heightmap.max() / size[2]],
                        dtype=np.float32)
-    local = env.sizes[alive].astype(np.float32)
+    local = env.sizes[known].astype(np.float32)
     boxes = np.concatenate([local / size, local.prod(axis=1, keepdims=True) / volume,
-                            obs.state_accessible[N_STATES * alive[:, None] + np.array([0, 2, 4])],
+                            obs.state_accessible[N_STATES * known[:, None] + np.array([0, 2, 4])],
                             prec.sum(axis=2) / env.known_count,
                             np.broadcast_to(global_, (nb, GLOBAL_FEATURES))], axis=1)
     b = obs.state_sizes[rows].astype(np.float32)

@@ -89,8 +89,9 @@ class Args:
     learning_rate: float = 3e-4
     """Adam step size (PPO and behaviour cloning); a resume takes the one it is given."""
     anneal_lr: bool = False
-    """Decay the PPO step size linearly from ``learning_rate`` to zero by the end of the PPO time
-    budget (CleanRL's ``anneal_lr``): late updates then refine the policy instead of moving it about
+    """Decay the PPO step size linearly to zero at the end of the PPO time budget, from
+    ``learning_rate`` at the run's start (behaviour cloning's minutes count, so PPO starts a little
+    below it; CleanRL's ``anneal_lr``): late updates then refine the policy instead of moving it about
     the plateau by a full step."""
     update_epochs: int = 4
     """Passes over each batch."""
