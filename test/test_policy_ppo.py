@@ -118,12 +118,37 @@ def test_tapnet_train__anneal_lr_decays_the_step_size_towards_zero_over_the_budg
     run = tmp_path / "run"
     assert ppo.main(["--setting", "rand-single", "--boxes", "6", "--num-envs", "2", "--rollout-steps", "4",
                      "--minibatch-size", "8", "--num-workers", "0", "--eval-every", "100",
-                     "--eval-instances", "1", "--run-dir", str(run), "--minutes", "0.2",
+                     "--eval-instances", "1", "--run-dir", str(run), "--minutes", "5", "--max-updates", "4",
                      "--learning-rate", "1e-3", "--anneal-lr"]) == 0
     with open(run / "log.csv", newline="") as f:
         rates = [float(r["learning_rate"]) for r in csv.DictReader(f) if r["phase"] == "ppo"]
-    assert len(rates) >= 3 and rates == sorted(rates, reverse=True) and rates[0] < 1e-3
-    assert rates[-1] < 0.5e-3  # the run ends past half of its budget
+    assert 0.9e-3 < rates[0] < 1e-3  # a few seconds of the five minutes are gone
+    assert rates[1:] == pytest.approx([0.75e-3, 0.5e-3, 0.25e-3])  # the four updates are the nearer end
+
+
+def test_tapnet_train__weight_average_is_the_moving_average_of_the_ppo_weights_across_a_resume(tmp_path):
+    run, decay = tmp_path / "run", 0.75
+    common = ["--setting", "rand-single", "--boxes", "6", "--num-envs", "2", "--rollout-steps", "4",
+              "--minibatch-size", "8", "--num-workers", "0", "--eval-every", "1", "--eval-instances", "1",
+              "--run-dir", str(run), "--minutes", "2", "--weight-average", str(decay)]
+    assert ppo.main(common + ["--max-updates", "1"]) == 0
+    first = torch.load(run / "checkpoint.pt", weights_only=False)
+    for name, value in first["model"].items():  # the average starts at the first update's weights
+        torch.testing.assert_close(first["average"]["module." + name], value)
+    assert ppo.main(common + ["--max-updates", "2", "--resume"]) == 0
+    second = torch.load(run / "checkpoint.pt", weights_only=False)
+    assert int(second["average"]["n_averaged"]) == 2
+    moved = 0
+    for name, value in second["model"].items():
+        expected = decay * first["model"][name] + (1 - decay) * value
+        torch.testing.assert_close(second["average"]["module." + name], expected)
+        moved += not torch.equal(value, first["model"][name])
+    assert moved  # the second update changed the raw weights, so the average is not just a copy
+    best = torch.load(run / "best.pt")  # the better validated of the two averages, never raw weights
+    averages = [{n: ckpt["average"]["module." + n] for n in best} for ckpt in (first, second)]
+    assert any(all(torch.equal(best[n], a[n]) for n in best) for a in averages)
+    with pytest.raises(ValueError, match="--weight-average 1.0"):
+        ppo.Args(weight_average=1.0)
 
 
 def test_tapnet_train__search_distillation_follows_ppo_and_its_labels_are_valid_search_choices(tmp_path):

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
+from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
 from tqdm import tqdm
 
 from .baselines import HEURISTICS
@@ -89,10 +90,18 @@ class Args:
     learning_rate: float = 3e-4
     """Adam step size (PPO and behaviour cloning); a resume takes the one it is given."""
     anneal_lr: bool = False
-    """Decay the PPO step size linearly to zero at the end of the PPO time budget, from
+    """Decay the PPO step size linearly to zero at the end of the PPO budget, from
     ``learning_rate`` at the run's start (behaviour cloning's minutes count, so PPO starts a little
     below it; CleanRL's ``anneal_lr``): late updates then refine the policy instead of moving it about
-    the plateau by a full step."""
+    the plateau by a full step. The budget is the time or, with ``max_updates``, whichever of the two
+    has less of itself left."""
+    weight_average: float = 0.0
+    """Validate, keep and export an exponential moving average of the weights, this decay per PPO
+    update (0: the weights themselves; :func:`torch.optim.swa_utils.get_ema_multi_avg_fn`). PPO keeps
+    stepping the raw weights, which wander about the plateau by a step each update; their average over
+    the last ``1 / (1 - decay)`` updates should sit nearer its middle (Polyak averaging, as SWA does for
+    supervised nets; fine-tuning RAND single it packed no more, README *Shipped models*). The average
+    starts at the weights of the first PPO update."""
     update_epochs: int = 4
     """Passes over each batch."""
     minibatch_size: int = 128
@@ -187,6 +196,8 @@ class Args:
             raise ValueError("search distillation ranks (box state, EMS) pairs; it needs --action pair")
         if self.packing_corners not in PACKING_CORNERS:
             raise ValueError(f"--packing-corners {self.packing_corners} is not one of {PACKING_CORNERS}")
+        if not 0 <= self.weight_average < 1:
+            raise ValueError(f"--weight-average {self.weight_average} must be in [0, 1)")
         if not 0 <= self.distill_minutes < self.minutes:
             raise ValueError(f"--distill-minutes {self.distill_minutes} must be in [0, --minutes)")
 
@@ -403,6 +414,8 @@ def train(args: Args, argv: list[str] | None = None) -> dict:
                             cross_layers=args.cross_layers)
     net = TapNetPP(network)
     optimizer = torch.optim.Adam(net.parameters(), lr=args.learning_rate, eps=1e-5)
+    average = (AveragedModel(net, multi_avg_fn=get_ema_multi_avg_fn(args.weight_average))
+               if args.weight_average else None)
     state = {"update": 0, "steps": 0, "minutes": 0.0, "best": None, "bc_done": False,
              "distill_rounds": 0, "distill_samples": 0, "commands": []}
     if args.init_from and not args.resume:
@@ -411,6 +424,8 @@ def train(args: Args, argv: list[str] | None = None) -> dict:
         ckpt = torch.load(paths["checkpoint.pt"], weights_only=False)
         net.load_state_dict(ckpt["model"])
         optimizer.load_state_dict(ckpt["optimizer"])
+        if average is not None and ckpt.get("average") is not None:
+            average.load_state_dict(ckpt["average"])
         for group in optimizer.param_groups:  # the saved state holds the old run's step size
             group["lr"] = args.learning_rate
         state.update(ckpt["state"])
@@ -431,13 +446,16 @@ def train(args: Args, argv: list[str] | None = None) -> dict:
         log_file.flush()
 
     def checkpoint() -> dict:
-        """Validate, keep the model if it is the best so far, save the checkpoint; the summary."""
-        val = validate(net, args, val_set)
+        """Validate the weights (or their average, once it has one), keep them if they are the best so
+        far, save the checkpoint; the summary."""
+        judged = average.module if average is not None and average.n_averaged > 0 else net
+        val = validate(judged, args, val_set)
         if state["best"] is None or val["C"] > state["best"]["C"]:
             state["best"] = {**val, "update": state["update"], "distill_round": state["distill_rounds"]}
-            torch.save(net.state_dict(), paths["best.pt"])
+            torch.save(judged.state_dict(), paths["best.pt"])
         state["minutes"] = (time.time() - start) / 60
         torch.save({"model": net.state_dict(), "optimizer": optimizer.state_dict(), "state": state,
+                    "average": None if average is None else average.state_dict(),
                     "args": dataclasses.asdict(args)}, paths["checkpoint.pt"])
         return val
 
@@ -461,10 +479,14 @@ def train(args: Args, argv: list[str] | None = None) -> dict:
                 feats, finals = r["next_features"], r["finals"]
             if args.anneal_lr:
                 left = max(0.0, ppo_deadline - time.time()) / (ppo_deadline - start)
+                if args.max_updates:
+                    left = min(left, 1 - state["update"] / args.max_updates)
                 for group in optimizer.param_groups:
                     group["lr"] = args.learning_rate * left
             stats = ppo_update(net, optimizer, r["batch"], r["rows_k"], r["logprobs"], r["advantages"],
                                r["returns"], args)
+            if average is not None:
+                average.update_parameters(net)
             state["update"] += 1
             state["steps"] += len(r["batch"])
             row = {"phase": "ppo", "update": state["update"], "steps": state["steps"],
@@ -501,6 +523,7 @@ def train(args: Args, argv: list[str] | None = None) -> dict:
             "behaviour_cloning_minutes": args.bc_minutes, "behaviour_cloning_teacher": args.bc_teacher,
             "ppo_updates": state["update"],
             "ppo_transitions": state["steps"], "advantage": args.advantage,
+            "weight_average": args.weight_average,
             "group_size": args.group_size if args.advantage == "group" else None,
             "distill_minutes": args.distill_minutes,
             "distill_k": args.distill_k, "distill_opening": args.distill_opening,
