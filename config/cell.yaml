@@ -26,7 +26,8 @@ container_perception:
     support_z: 0.75
 policy:
   ros__parameters:
-    policy: greedy-ems       # make_policy spec: greedy-ems, lowest-top, random, tapnet++[:MODEL.pt], tapnet++-search...
+    policy: tapnet++-search@2h3  # make_policy spec (tapnet_policy.policies.CELL_POLICY): greedy-ems, max-contact,
+                                 # tapnet++[:MODEL.pt], tapnet++-search[:MODEL.pt][@K[/D][hH]], ...
     seed: 0
     target: multi-last       # single, multi-all, multi-last
     source_kind: rand        # picks the shipped tapnet++ model together with target

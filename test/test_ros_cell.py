@@ -457,6 +457,20 @@ def test_tapnet_cell__stops_with_the_reason_when_a_node_crash_loops(tmp_path):
     assert "source_wall_top_z" in summary["error"] and summary["episodes"] == []
 
 
+def test_node_parameters__later_files_override_earlier_ones_as_in_the_node_command_line():
+    from tapnet_policy.nodes.launch_cell import node_argv, node_parameters
+
+    config = Path(__file__).resolve().parents[1] / "config"
+    files = [str(config / "cell.yaml"), str(config / "far-wall-margin.yaml")]
+    policy = node_parameters(files, "policy")
+    assert policy["container_size_units"] == [100, 99, 100]  # the margin file's
+    assert policy["placement_clearance_m"] == 0.004  # cell.yaml's, untouched
+    assert node_parameters(files[:1], "policy")["container_size_units"] == [100, 100, 100]
+    argv = node_argv("tapnet_policy.nodes.policy_node", files, {"seed": 3})
+    assert argv[argv.index("--ros-args"):] == ["--ros-args", "--params-file", files[0], "--params-file", files[1],
+                                                "-p", "seed:=3"]
+
+
 def test_parse_faults__known_faults_by_count_and_a_clear_error_for_others(tmp_path, capsys):
     from tapnet_policy.nodes.launch_cell import parse_args, parse_faults, run
 

@@ -37,6 +37,10 @@ LEARNED = {"tapnet++": "pair", "tapnet++-search": "pair", "tapnet": "state"}
 """Learned policy names and the action their model must have been trained for."""
 SEARCH_BUDGET = 4
 """Default ``K`` of ``tapnet++-search``."""
+CELL_POLICY = "tapnet++-search@2h3"
+"""The cell's policy unless told otherwise (the policy node, ``tapnet-cell``, ``config/cell.yaml``):
+the shipped model with two candidates whose rollouts run at most three steps, the decoding that packs
+more than argmax in the cell and keeps ``GetNextPick`` within its 30 ms (README, *ROS graph*)."""
 SEARCH_SPEC = re.compile(r"(\d+)(?:/(\d+))?(?:h(\d+))?")
 """``K[/D][hH]`` after the ``@`` of a ``tapnet++-search`` spec: candidates, opening, horizon."""
 MODELS_DIR = os.environ.get("TAPNET_MODELS_DIR") or os.path.normpath(

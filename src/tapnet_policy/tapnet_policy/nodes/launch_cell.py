@@ -1,6 +1,6 @@
 """`tapnet-cell`: the packing cell as one command, one process per node, in a loopback-only namespace.
 
-    tapnet-cell --episodes K --seed S --out DIR [--boxes 20] [--target multi-last] [--policy greedy-ems]
+    tapnet-cell --episodes K --seed S --out DIR [--boxes 20] [--target multi-last] [--policy SPEC]
                 [--perception rgbd|truth] [--motion plan|teleport] [--soak N] [--fault F[,F...]]
 
 Starts the sim, source and container perception, policy, motion executor, recorder and orchestrator nodes
@@ -29,7 +29,7 @@ from typing import Callable
 
 import yaml
 
-from ..policies import make_policy
+from ..policies import CELL_POLICY, make_policy
 from ..settings import Target
 from . import loopback
 from .episode import mean_of, stats_ms
@@ -65,25 +65,31 @@ EVENT_TOPICS = ["chosen_pick/markers"]
 recorder is subscribed to them (``OrchestratorNode.wait_for_recorder``)."""
 
 
-def node_parameters(params_file: str, node: str) -> dict:
-    """The parameters ``params_file`` gives node ``node`` (empty where it gives none)."""
-    with open(params_file, encoding="utf-8") as f:
-        return ((yaml.safe_load(f) or {}).get(node) or {}).get("ros__parameters") or {}
+def node_parameters(params_files: list[str], node: str) -> dict:
+    """The parameters ``params_files`` give node ``node``, a later file's value over an earlier one's, as
+    ROS reads repeated ``--params-file`` (empty where they give none)."""
+    merged = {}
+    for path in params_files:
+        with open(path, encoding="utf-8") as f:
+            merged.update(((yaml.safe_load(f) or {}).get(node) or {}).get("ros__parameters") or {})
+    return merged
 
 
-def image_topics(params_file: str) -> list[str]:
+def image_topics(params_files: list[str]) -> list[str]:
     """Recorder entries of the camera topics, at the QoS the sim publishes them with (its ``image_qos`` in
-    ``params_file``, 'sensor' where unset as in the node). Taken best effort, reliable megabyte frames were
+    ``params_files``, 'sensor' where unset as in the node). Taken best effort, reliable megabyte frames were
     mostly lost (a 5-box episode's bag kept 4 of 7 colour and 1 of 7 depth images)."""
-    kind = "sensor" if node_parameters(params_file, "sim").get("image_qos", "sensor") == "sensor" else "reliable"
+    kind = "sensor" if node_parameters(params_files, "sim").get("image_qos", "sensor") == "sensor" else "reliable"
     return [f"{c}_camera/{k}|sensor_msgs/msg/{t}|{kind}" for c in ("source", "container")
             for k, t in (("color/image_raw", "Image"), ("depth/image_raw", "Image"), ("camera_info", "CameraInfo"))]
 
 
-def node_argv(module: str, params_file: str, params: dict) -> list[str]:
-    """Command line of node ``module`` reading ``params_file``, with ``params`` overriding its values."""
+def node_argv(module: str, params_files: list[str], params: dict) -> list[str]:
+    """Command line of node ``module`` reading ``params_files`` in order, with ``params`` overriding
+    their values."""
+    files = [arg for path in params_files for arg in ("--params-file", path)]
     overrides = [arg for key, value in params.items() for arg in ("-p", f"{key}:={value}")]
-    return [sys.executable, "-m", module, "--ros-args", "--params-file", params_file, *overrides]
+    return [sys.executable, "-m", module, "--ros-args", *files, *overrides]
 
 
 FAULTS = ("kill-policy", "drop-depth")
@@ -112,7 +118,7 @@ def parse_args(argv) -> argparse.Namespace:
     parser.add_argument("--layout", choices=("stacked", "aligned"), default="stacked",
                         help="boxes dropped casually, or laid out axis-aligned")
     parser.add_argument("--target", choices=("single", "multi-all", "multi-last"), default="multi-last")
-    parser.add_argument("--policy", default="greedy-ems", help="tapnet_policy.policies.make_policy spec")
+    parser.add_argument("--policy", default=CELL_POLICY, help="tapnet_policy.policies.make_policy spec")
     parser.add_argument("--perception", choices=("rgbd", "truth"), default="rgbd",
                         help="boxes from the source camera, or the simulator's ground truth")
     parser.add_argument("--motion", choices=("plan", "teleport"), default="plan",
@@ -126,7 +132,9 @@ def parse_args(argv) -> argparse.Namespace:
                         help="with --measure-held, also measure every free box with an uncertain extent before deciding")
     parser.add_argument("--bag-images", action=argparse.BooleanOptionalAction, default=True,
                         help="record the camera images in the bag")
-    parser.add_argument("--params", default=str(REPO_CONFIG), help="ROS parameter file of all nodes")
+    parser.add_argument("--params", nargs="+", default=[str(REPO_CONFIG)], metavar="FILE",
+                        help="ROS parameter files of all nodes, a later file's values over an earlier one's "
+                             "(e.g. config/cell.yaml config/far-wall-margin.yaml)")
     parser.add_argument("--timeout", type=float, default=1800.0, help="give up after this many seconds")
     return parser.parse_args(argv)
 
@@ -222,8 +230,9 @@ def run(args) -> int:
         print(f"tapnet-cell: error: {out / 'bag'} exists from an earlier run; move it away or choose "
               f"another --out", file=sys.stderr)
         return 2
-    if not Path(args.params).is_file():  # every node would fail at start, and the recorder's topics need it
-        print(f"tapnet-cell: error: --params {args.params}: no such file", file=sys.stderr)
+    missing = [path for path in args.params if not Path(path).is_file()]
+    if missing:  # every node would fail at start, and the recorder's topics need them
+        print(f"tapnet-cell: error: --params {missing[0]}: no such file", file=sys.stderr)
         return 2
     try:
         faults = parse_faults(args.fault)

@@ -224,7 +224,8 @@ def main(argv=None) -> int:
                         help="how the client waits for the answer: rclpy's EventsExecutor or SingleThreadedExecutor")
     parser.add_argument("--scene-gap-ms", type=float, default=20.0,
                         help="untimed pause between publishing a scene and asking on it")
-    parser.add_argument("--params", default=str(REPO_CONFIG), help="ROS parameter file of the policy node")
+    parser.add_argument("--params", nargs="+", default=[str(REPO_CONFIG)], metavar="FILE",
+                        help="ROS parameter files of the policy node, a later file's values over an earlier one's")
     parser.add_argument("--out", required=True, help="JSON file written")
     args = parser.parse_args(sys.argv[1:] if argv is None else argv)
     if args.requests < 1:

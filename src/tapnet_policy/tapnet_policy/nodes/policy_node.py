@@ -34,7 +34,7 @@ from tapnet_perception.precedence import Precedence
 from visualization_msgs.msg import MarkerArray
 
 from ..env import EnvConfig, TapEnv
-from ..policies import make_policy, packing_corners_of
+from ..policies import CELL_POLICY, make_policy, packing_corners_of
 from ..settings import Target
 from .. import decision
 
@@ -103,7 +103,7 @@ class PolicyNode(Node):
 
     def __init__(self):
         super().__init__("policy")
-        spec = self.declare_parameter("policy", "greedy-ems").value
+        spec = self.declare_parameter("policy", CELL_POLICY).value
         seed = self.declare_parameter("seed", 0).value
         target = Target(self.declare_parameter("target", "multi-last").value)
         source = self.declare_parameter("source_kind", "rand").value
