@@ -122,7 +122,7 @@ def test_tapnet_train__anneal_lr_decays_the_step_size_towards_zero_over_the_budg
                      "--learning-rate", "1e-3", "--anneal-lr"]) == 0
     with open(run / "log.csv", newline="") as f:
         rates = [float(r["learning_rate"]) for r in csv.DictReader(f) if r["phase"] == "ppo"]
-    assert 0.9e-3 < rates[0] < 1e-3  # a few seconds of the five minutes are gone
+    assert 0.9e-3 < rates[0] <= 1e-3  # a few seconds of the five minutes are gone (logged to 3 digits)
     assert rates[1:] == pytest.approx([0.75e-3, 0.5e-3, 0.25e-3])  # the four updates are the nearer end
 
 

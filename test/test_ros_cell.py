@@ -252,11 +252,25 @@ def probe_main(out: str) -> None:
         assert client.wait_for_service(timeout_sec=60)
         time.sleep(1.0)
 
+        def answer(service, request, timeout_s=30.0, resend_s=3.0):
+            """The reply to ``request``, sent again every ``resend_s`` while none comes. Fast DDS drops a
+            reply to a client whose reply reader the server has not discovered yet (it waits 100 ms),
+            and on a loaded machine discovery took longer than the second slept above: the probe's calls
+            went unanswered in CI. Every service asked here only answers a question, so asking again is
+            safe; a request dropped from the client's pending ones cannot be answered late."""
+            deadline = time.monotonic() + timeout_s
+            while time.monotonic() < deadline:
+                future = service.call_async(request)
+                rclpy.spin_until_future_complete(node, future, timeout_sec=resend_s)
+                if future.done():
+                    return future.result()
+                service.remove_pending_request(future)
+                print(f"probe: no answer from {service.srv_name} within {resend_s} s, asking again",
+                      file=sys.stderr, flush=True)
+            raise TimeoutError(f"no answer from {service.srv_name} within {timeout_s} s")
+
         def ask(**fields):
-            request = GetNextPick.Request(scene_sequence=fields.pop("sequence", 1), **fields)
-            future = client.call_async(request)
-            rclpy.spin_until_future_complete(node, future, timeout_sec=20)
-            r = future.result()
+            r = answer(client, GetNextPick.Request(scene_sequence=fields.pop("sequence", 1), **fields))
             return {"status": r.status, "message": r.message, "box_id": r.plan.box_id,
                     "slot_corner": [int(v) for v in r.plan.slot_corner], "grasp_axis": r.plan.grasp_axis,
                     "grasp_side": r.plan.grasp_side}
@@ -267,9 +281,7 @@ def probe_main(out: str) -> None:
         def faces_out_of_take(sequence):
             for _ in range(100):  # until the executor holds the scene and a joint state
                 joints.publish(JointState(name=list(JOINT_NAMES), position=list(RobotConfig().home_q_rad)))
-                future = check.call_async(CheckGrasps.Request(scene_sequence=sequence))
-                rclpy.spin_until_future_complete(node, future, timeout_sec=20)
-                r = future.result()
+                r = answer(check, CheckGrasps.Request(scene_sequence=sequence))
                 if r.success or sequence != 1:
                     break
                 time.sleep(0.1)
@@ -286,26 +298,22 @@ def probe_main(out: str) -> None:
                 "unpaired_sides": ask(exclude_grasp_box_ids=[0, 1], exclude_grasp_axes=[2, 2], exclude_grasp_sides=[1]),
                 "all_excluded": ask(exclude_grasp_box_ids=[0, 0, 0, 1, 1, 1, 2, 2, 2],
                                     exclude_grasp_axes=[0, 1, 2] * 3)}
-        bad = GetNextPick.Request(scene_sequence=1, only_box_id=1)
-        future = client.call_async(bad)
-        rclpy.spin_until_future_complete(node, future, timeout_sec=20)
-        seen["bad_size"] = {"status": future.result().status, "message": future.result().message}
+        bad = answer(client, GetNextPick.Request(scene_sequence=1, only_box_id=1))
+        seen["bad_size"] = {"status": bad.status, "message": bad.message}
         # box 2 re-measured while held from the top: 6 cm tall, not 8; its frame's Z points down the grasp axis
         held = GetNextPick.Request(scene_sequence=1, only_box_id=2)
         held.measured_size.x, held.measured_size.y, held.measured_size.z = 0.12, 0.1, 0.06
         held.measured_pose.position.x, held.measured_pose.position.y, held.measured_pose.position.z = 0.15, -0.47, 0.8
         held.measured_pose.orientation.x, held.measured_pose.orientation.w = 1.0, 0.0  # 180 degrees about x
-        future = client.call_async(held)
-        rclpy.spin_until_future_complete(node, future, timeout_sec=20)
-        plan = future.result().plan
-        seen["held"] = {"status": future.result().status, "box_id": plan.box_id, "grasp_axis": plan.grasp_axis,
+        reply = answer(client, held)
+        plan = reply.plan
+        seen["held"] = {"status": reply.status, "box_id": plan.box_id, "grasp_axis": plan.grasp_axis,
                         "size": [plan.box_size.x, plan.box_size.y, plan.box_size.z],
                         "extent": [int(v) for v in plan.slot_extent],
                         "pick_z": plan.pick_pose.position.z}
         held.measured_pose.orientation.x = 0.0
-        future = client.call_async(held)
-        rclpy.spin_until_future_complete(node, future, timeout_sec=20)
-        seen["bad_pose"] = {"status": future.result().status, "message": future.result().message}
+        reply = answer(client, held)
+        seen["bad_pose"] = {"status": reply.status, "message": reply.message}
         time.sleep(0.5)
         recorder.send_signal(signal.SIGINT)
         seen["recorder_exit"] = recorder.wait(timeout=20)
@@ -313,9 +321,7 @@ def probe_main(out: str) -> None:
     finally:
         node.destroy_node()
         rclpy.shutdown()
-        for process in (policy, motion):
-            process.send_signal(signal.SIGINT)
-            process.wait(timeout=20)
+        ros_support.stop([policy, motion, recorder])  # the recorder too where the probe failed early
 
 
 if __name__ == "__main__" and sys.argv[1] == "probe":
