@@ -75,6 +75,15 @@ BOX_REFUSED = (Outcome.NO_BOX, Outcome.COVERED)
 plan's cup would meet one, or another box lying on it. That box is left out."""
 
 
+QUERY_ANSWER_S = 10.0
+"""How long one ``get_next_pick`` or ``check_grasps`` call waits for its reply before ``ask`` and
+``untakeable`` ask again (within ``timeout_s``). Fast DDS drops a reply to a client whose reply reader the
+server has not discovered yet, and on a loaded machine the test probe's first calls went unanswered; these
+two services only answer questions, so asking again is safe, and a lost reply costs this, not ``timeout_s``.
+A decision takes milliseconds (p95 under 0.1 s with 20 boxes), so a reply still being worked out is not
+abandoned."""
+
+
 SAME_BOX_M = 0.002
 """A placed box's pose at the pick within this of a measured box's pose is that box (m): both are the one
 measured pose, passed along, so any tolerance would do; another box is centimetres away."""
@@ -188,14 +197,21 @@ class OrchestratorNode(Node):
         with self.phase("capture"):
             return self.call(self.capture, Capture.Request(), "sim/capture").stamp
 
-    def call(self, client, request, what: str):
-        """Call a service from the main thread, waiting for it to exist; TimeoutError after ``timeout_s``."""
+    def call(self, client, request, what: str, answer_s: float | None = None):
+        """Call a service from the main thread, waiting for it to exist; TimeoutError after ``timeout_s``,
+        or when no reply came within ``answer_s`` of asking (the request is then forgotten, so a late reply
+        is not taken for the next one's)."""
         deadline = time.monotonic() + self.timeout_s
         while not client.service_is_ready():
             if time.monotonic() > deadline:
                 raise TimeoutError(f"{what} is not available")
             time.sleep(0.05)
-        return self.wait(client.call_async(request), what, deadline)
+        future = client.call_async(request)
+        try:
+            return self.wait(future, what, deadline if answer_s is None else min(deadline, time.monotonic() + answer_s))
+        except TimeoutError:
+            client.remove_pending_request(future)
+            raise
 
     def wait(self, future, what: str, deadline: float | None = None):
         deadline = deadline or time.monotonic() + self.timeout_s
@@ -266,7 +282,7 @@ class OrchestratorNode(Node):
         deadline = time.monotonic() + self.timeout_s
         while True:
             try:
-                reply = self.call(self.policy, request, "get_next_pick")
+                reply = self.call(self.policy, request, "get_next_pick", QUERY_ANSWER_S)
             except TimeoutError:
                 reply = None
             if reply is not None and reply.status not in (Response.POLICY_ERROR, Response.STALE_SCENE):
@@ -281,7 +297,8 @@ class OrchestratorNode(Node):
         deadline = time.monotonic() + self.timeout_s
         while True:
             try:
-                reply = self.call(self.check_grasps, CheckGrasps.Request(scene_sequence=scene.sequence), "check_grasps")
+                reply = self.call(self.check_grasps, CheckGrasps.Request(scene_sequence=scene.sequence), "check_grasps",
+                                  QUERY_ANSWER_S)
             except TimeoutError:
                 reply = None
             if reply is not None and reply.success:
