@@ -80,8 +80,8 @@ QUERY_ANSWER_S = 10.0
 ``untakeable`` ask again (within ``timeout_s``). Fast DDS drops a reply to a client whose reply reader the
 server has not discovered yet, and on a loaded machine the test probe's first calls went unanswered; these
 two services only answer questions, so asking again is safe, and a lost reply costs this, not ``timeout_s``.
-A decision takes milliseconds (p95 under 0.1 s with 20 boxes), so a reply still being worked out is not
-abandoned."""
+A decision takes far less (a GetNextPick round trip of p95 at most 0.11 s with 20 boxes in
+``tapnet-pick-bench``, the slowest search included), so a reply still being worked out is not abandoned."""
 
 
 SAME_BOX_M = 0.002
