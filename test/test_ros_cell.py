@@ -321,7 +321,14 @@ def probe_main(out: str) -> None:
     finally:
         node.destroy_node()
         rclpy.shutdown()
-        ros_support.stop([policy, motion, recorder])  # the recorder too where the probe failed early
+        for process in (policy, motion, recorder):  # the recorder is still running where the probe failed early
+            if process.poll() is None:
+                process.send_signal(signal.SIGINT)
+        try:
+            for process in (policy, motion):
+                process.wait(timeout=20)
+        finally:
+            ros_support.stop([policy, motion, recorder])  # one left running keeps the probe's pipe open
 
 
 if __name__ == "__main__" and sys.argv[1] == "probe":
