@@ -15,9 +15,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+from tapnet_policy.nodes import service_call
 from tapnet_policy.nodes.loopback import GUARD, in_loopback_namespace, ros_env, unavailable, wrapped
 
-__all__ = ["in_loopback_namespace", "ros_env", "run_in_loopback", "run_probe", "report_probe", "stop",
+__all__ = ["in_loopback_namespace", "ros_env", "run_in_loopback", "run_probe", "report_probe", "stop", "asking",
            "require_loopback_namespace", "require_ros_graph"]
 
 PROBE = "PROBE "
@@ -47,6 +48,19 @@ def run_probe(script: str, tmp_path_factory, timeout_s: float) -> tuple[Path, di
 def report_probe(seen: dict) -> None:
     """Print a probe script's findings for :func:`run_probe`."""
     print(PROBE + json.dumps(seen), flush=True)
+
+
+def asking(node, timeout_s: float = 30.0, resend_s: float = 3.0):
+    """``ask(client, request)`` for a probe that spins ``node`` itself: the reply, the request sent again every
+    ``resend_s`` while none comes (:mod:`tapnet_policy.nodes.service_call`: a probe's first calls, made as soon
+    as the nodes are up, are the ones whose replies get lost). Only for services that answer a question or do
+    the same thing again when asked twice."""
+    wait = service_call.spinning(node)
+
+    def ask(client, request):
+        return service_call.answer(client, request, wait, timeout_s, resend_s,
+                                   log=lambda message: print(f"probe: {message}", file=sys.stderr, flush=True))
+    return ask
 
 
 def stop(processes: list[subprocess.Popen], grace_s: float = 20.0) -> None:

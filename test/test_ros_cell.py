@@ -252,22 +252,7 @@ def probe_main(out: str) -> None:
         assert client.wait_for_service(timeout_sec=60)
         time.sleep(1.0)
 
-        def answer(service, request, timeout_s=30.0, resend_s=3.0):
-            """The reply to ``request``, sent again every ``resend_s`` while none comes. Fast DDS drops a
-            reply to a client whose reply reader the server has not discovered yet (it waits 100 ms),
-            and on a loaded machine discovery took longer than the second slept above: the probe's calls
-            went unanswered in CI. Every service asked here only answers a question, so asking again is
-            safe; a request dropped from the client's pending ones cannot be answered late."""
-            deadline = time.monotonic() + timeout_s
-            while time.monotonic() < deadline:
-                future = service.call_async(request)
-                rclpy.spin_until_future_complete(node, future, timeout_sec=resend_s)
-                if future.done():
-                    return future.result()
-                service.remove_pending_request(future)
-                print(f"probe: no answer from {service.srv_name} within {resend_s} s, asking again",
-                      file=sys.stderr, flush=True)
-            raise TimeoutError(f"no answer from {service.srv_name} within {timeout_s} s")
+        answer = ros_support.asking(node)
 
         def ask(**fields):
             r = answer(client, GetNextPick.Request(scene_sequence=fields.pop("sequence", 1), **fields))

@@ -52,11 +52,11 @@ def probe_main(out: str) -> None:
     node.create_subscription(GroundTruth, "sim/ground_truth", lambda m: latest.__setitem__("truth", m), LATCHED)
     node.create_subscription(Bool, "sim/vacuum_held", lambda m: latest.__setitem__("held", m.data), LATCHED)
 
-    def call(client, request):
+    ask = ros_support.asking(node)
+
+    def call(client, request):  # every service called here answers a question or does the same again
         assert client.wait_for_service(timeout_sec=60), client.srv_name
-        future = client.call_async(request)
-        rclpy.spin_until_future_complete(node, future, timeout_sec=30)
-        return future.result()
+        return ask(client, request)
 
     def held_becomes(value) -> bool:
         deadline = time.monotonic() + 10

@@ -224,7 +224,7 @@ def _ask(node, client, scene_sequence, only_box_id=-1, measured_size=(0.0, 0.0, 
 
     request = GetNextPick.Request(scene_sequence=scene_sequence, only_box_id=only_box_id)
     request.measured_size.x, request.measured_size.y, request.measured_size.z = measured_size
-    response = _spin_until(node, client.call_async(request), "GetNextPick response")
+    response = ros_support.asking(node, TIMEOUT_S)(client, request)
     return {"status": response.status, "message": response.message, "plan": _plan_fields(response.plan),
             "decision_ms": response.decision_ms}
 

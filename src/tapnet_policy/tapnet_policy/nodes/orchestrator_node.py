@@ -52,7 +52,7 @@ from tapnet_perception.rgbd import RgbdFrame
 
 from ..container_check import unseen_placements
 from ..settings import Target
-from . import episode
+from . import episode, service_call
 from ..decision import matching_axes, sizes_in_units
 from .. import held_measure
 
@@ -76,10 +76,9 @@ plan's cup would meet one, or another box lying on it. That box is left out."""
 
 
 QUERY_ANSWER_S = 10.0
-"""How long one ``get_next_pick`` or ``check_grasps`` call waits for its reply before ``ask`` and
-``untakeable`` ask again (within ``timeout_s``). Fast DDS drops a reply to a client whose reply reader the
-server has not discovered yet, and on a loaded machine the test probe's first calls went unanswered; these
-two services only answer questions, so asking again is safe, and a lost reply costs this, not ``timeout_s``.
+"""How long a ``get_next_pick`` or ``check_grasps`` request waits for its reply before it is asked again
+(within ``timeout_s``; :mod:`.service_call` says why replies get lost). These two services only answer
+questions, so asking again is safe, and a lost reply costs this, not ``timeout_s``.
 A decision takes far less (a GetNextPick round trip of p95 at most 0.11 s with 20 boxes in
 ``tapnet-pick-bench``, the slowest search included), so a reply still being worked out is not abandoned."""
 
@@ -197,28 +196,22 @@ class OrchestratorNode(Node):
         with self.phase("capture"):
             return self.call(self.capture, Capture.Request(), "sim/capture").stamp
 
-    def call(self, client, request, what: str, answer_s: float | None = None):
-        """Call a service from the main thread, waiting for it to exist; TimeoutError after ``timeout_s``,
-        or when no reply came within ``answer_s`` of asking (the request is then forgotten, so a late reply
-        is not taken for the next one's)."""
+    def call(self, client, request, what: str, resend_s: float | None = None):
+        """Call a service from the main thread, waiting for it to exist; TimeoutError after ``timeout_s``.
+        With ``resend_s`` (pure queries only) the request is asked again whenever no reply came within that
+        (:mod:`.service_call`)."""
         deadline = time.monotonic() + self.timeout_s
         while not client.service_is_ready():
             if time.monotonic() > deadline:
                 raise TimeoutError(f"{what} is not available")
             time.sleep(0.05)
-        future = client.call_async(request)
-        try:
-            return self.wait(future, what, deadline if answer_s is None else min(deadline, time.monotonic() + answer_s))
-        except TimeoutError:
-            client.remove_pending_request(future)
-            raise
+        return service_call.answer(client, request, service_call.sleeping, deadline - time.monotonic(), resend_s,
+                                   what, self.get_logger().warn)
 
     def wait(self, future, what: str, deadline: float | None = None):
-        deadline = deadline or time.monotonic() + self.timeout_s
-        while not future.done():
-            if time.monotonic() > deadline:
-                raise TimeoutError(f"no answer from {what}")
-            time.sleep(0.005)
+        service_call.sleeping(future, (deadline or time.monotonic() + self.timeout_s) - time.monotonic())
+        if not future.done():
+            raise TimeoutError(f"no answer from {what}")
         return future.result()
 
     def wait_latest(self, attribute: str, stamp, measurements_revision: int = 0) -> object:

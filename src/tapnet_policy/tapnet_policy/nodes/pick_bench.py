@@ -35,7 +35,7 @@ import numpy as np
 from ..decision import sizes_in_units
 from ..files import write_json
 from ..generators import generate, source_layout
-from . import loopback
+from . import loopback, service_call
 from .episode import stats_ms
 from .launch_cell import REPO_CONFIG, node_argv, node_parameters
 
@@ -48,6 +48,9 @@ SOURCE_MIN_CORNER_M = np.array([-0.28, -0.75, 0.75])
 TARGET_P95_MS = 30.0
 STALE_WAIT_S = 0.002
 """Pause before asking again when the policy has not yet received the scene just published (not timed)."""
+WARMUP_RESEND_S = 3.0
+"""A warm-up call is asked again after this without a reply; a timed call is asked once, so a resend never
+hides in the figures (a lost reply there fails the run after 30 s)."""
 
 
 class SourceWalk:
@@ -126,6 +129,7 @@ def run(args) -> dict:
     node = rclpy.create_node("pick_bench")
     executor = EventsExecutor() if args.client_executor == "events" else SingleThreadedExecutor()
     executor.add_node(node)
+    wait = lambda future, seconds: executor.spin_until_future_complete(future, timeout_sec=seconds)  # noqa: E731
     scene_pub = node.create_publisher(SourceScene, "source_scene", LATCHED)
     cell_pub = node.create_publisher(CellState, "cell_state", LATCHED)
     client = node.create_client(GetNextPick, "get_next_pick")
@@ -148,16 +152,15 @@ def run(args) -> dict:
         cell_pub.publish(cell)  # before the scene: a request on the new scene must see the new placements
         scene_pub.publish(scene)
 
-    def call():
-        """(reply, round trip ms) of one call on the latest scene, asking again while it is stale to the node."""
+    def call(resend_s=None):
+        """(reply, round trip ms) of one call on the latest scene, asking again while it is stale to the node,
+        and with ``resend_s`` while no reply comes (the untimed warm-up calls, the first after discovery, whose
+        replies can get lost: :mod:`.service_call`)."""
         while True:
             start = time.perf_counter()
-            future = client.call_async(GetNextPick.Request(scene_sequence=sequence, only_box_id=-1))
-            executor.spin_until_future_complete(future, timeout_sec=30.0)
+            reply = service_call.answer(client, GetNextPick.Request(scene_sequence=sequence, only_box_id=-1), wait,
+                                        30.0, resend_s, "get_next_pick")
             elapsed_ms = (time.perf_counter() - start) * 1e3
-            if not future.done():
-                raise TimeoutError("the policy node did not answer within 30 s")
-            reply = future.result()
             if reply.status != GetNextPick.Response.STALE_SCENE:
                 return reply, elapsed_ms
             stale[0] += 1
@@ -170,7 +173,7 @@ def run(args) -> dict:
         publish()
         time.sleep(args.scene_gap_ms / 1e3)
         for k in range(args.warmup + args.requests):
-            reply, elapsed_ms = call()
+            reply, elapsed_ms = call(WARMUP_RESEND_S if k < args.warmup else None)
             status = names.get(reply.status, str(reply.status))
             if k < args.warmup:
                 warmup.append(elapsed_ms)
@@ -215,7 +218,7 @@ def run(args) -> dict:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="tapnet-pick-bench", description=__doc__.split("\n\n")[0])
     parser.add_argument("--requests", type=int, default=200, help="timed GetNextPick calls")
-    parser.add_argument("--warmup", type=int, default=3, help="untimed calls first (model load, kernel caches)")
+    parser.add_argument("--warmup", type=int, default=3, help="untimed calls first (model load, kernel caches, a reply lost to discovery asked again)")
     parser.add_argument("--seed", type=int, default=0, help="seeds the boxes (episode e: seed, e) and the policy")
     parser.add_argument("--boxes", type=int, default=20, help="source boxes per episode")
     parser.add_argument("--policy", default="tapnet++", help="tapnet_policy.policies.make_policy spec")
