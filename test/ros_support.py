@@ -19,7 +19,7 @@ from tapnet_policy.nodes import service_call
 from tapnet_policy.nodes.loopback import GUARD, in_loopback_namespace, ros_env, unavailable, wrapped
 
 __all__ = ["in_loopback_namespace", "ros_env", "run_in_loopback", "run_probe", "report_probe", "stop", "asking",
-           "require_loopback_namespace", "require_ros_graph"]
+           "require_loopback_namespace", "require_ros_modules", "require_ros_graph"]
 
 PROBE = "PROBE "
 """Prefix of the line a probe script reports its findings on."""
@@ -86,10 +86,18 @@ def require_loopback_namespace() -> None:
         pytest.skip(reason)
 
 
-def require_ros_graph() -> None:
-    """For tests that start nodes: skip, saying why, without the built interfaces or a namespace."""
+def require_ros_modules() -> None:
+    """For tests that import ROS (rclpy, our messages) but start no node: skip, saying why, where they are not
+    installed (a Python without the ros-jazzy-* wheels, which are cp311 only: ``tools/py312_check.sh``)."""
     import pytest
 
+    if importlib.util.find_spec("rclpy") is None:
+        pytest.skip("rclpy is not installed: the ros-jazzy-* wheels of requirements-ros.txt (part of make setup)")
     if importlib.util.find_spec("tapnet_interfaces") is None:
         pytest.skip("tapnet_interfaces is not built: run `.venv/bin/python tools/ros_setup.py` (part of make setup)")
+
+
+def require_ros_graph() -> None:
+    """For tests that start nodes: skip, saying why, without ROS, the built interfaces or a namespace."""
+    require_ros_modules()
     require_loopback_namespace()

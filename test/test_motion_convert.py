@@ -3,7 +3,8 @@ up from a grasp that found no box."""
 import numpy as np
 import pytest
 
-from tapnet_motion.nodes.convert import back_out, vacuum_parts
+pytest.importorskip("builtin_interfaces", reason="the ros-jazzy-* wheels are not installed (part of make setup)")
+from tapnet_motion.nodes.convert import back_out, vacuum_parts  # noqa: E402  (a node module: ROS messages)
 
 NAMES = ["approach", "descend", "descend", "grasp", "lift", "transfer", "place", "release", "retreat"]
 DURATIONS = [1.0, 0.4, 0.6, 0.2, 0.5, 1.0, 0.5, 0.2, 0.6]

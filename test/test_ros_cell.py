@@ -179,6 +179,7 @@ def test_ros_cell__the_executor_lists_the_faces_the_arm_cannot_take(probe):
 
 
 def test_grasp_exclusions__faces_the_arm_cannot_take_are_left_out_face_by_face():
+    ros_support.require_ros_modules()
     from tapnet_policy.nodes.orchestrator_node import both_faces, grasp_exclusions, untakeable_faces
 
     faces = untakeable_faces([4, 4, 4, 5], [2, 0, 0, 1], [-1, 1, -1, 1])
@@ -189,6 +190,7 @@ def test_grasp_exclusions__faces_the_arm_cannot_take_are_left_out_face_by_face()
 
 
 def test_can_pick_any__a_new_container_helps_only_a_box_the_arm_can_still_pick_by_some_face():
+    ros_support.require_ros_modules()
     import numpy as np
     from tapnet_interfaces.msg import SourceScene
     from tapnet_perception.nodes.convert import detected_box
