@@ -218,7 +218,8 @@ def run(args) -> dict:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="tapnet-pick-bench", description=__doc__.split("\n\n")[0])
     parser.add_argument("--requests", type=int, default=200, help="timed GetNextPick calls")
-    parser.add_argument("--warmup", type=int, default=3, help="untimed calls first (model load, kernel caches, a reply lost to discovery asked again)")
+    parser.add_argument("--warmup", type=int, default=3,
+                        help="untimed calls first (model load, kernel caches; a reply lost to discovery asked again)")
     parser.add_argument("--seed", type=int, default=0, help="seeds the boxes (episode e: seed, e) and the policy")
     parser.add_argument("--boxes", type=int, default=20, help="source boxes per episode")
     parser.add_argument("--policy", default="tapnet++", help="tapnet_policy.policies.make_policy spec")
